@@ -74,6 +74,9 @@ def summarise(result, mass_kg: float, fuel_density_kg_per_L: float, cycle_name: 
     switches = pedal_switches(r.alpha, r.beta)
     last_start = (repeat - 1) * r.cycle.repeat_length
     fuel_g = r.fuel_kg * 1000.0
+    last_fuel_g = float(r.fuel_g[-1] - r.fuel_g[last_start])
+    last_km = float(r.distance_m_log[-1] - r.distance_m_log[last_start]) / 1000.0
+    last_litres = last_fuel_g / 1000.0 / fuel_density_kg_per_L
     litres = r.fuel_kg / fuel_density_kg_per_L
     e = r.energy_J
     return {
@@ -114,6 +117,8 @@ def summarise(result, mass_kg: float, fuel_density_kg_per_L: float, cycle_name: 
         "fuel": {
             "grams": fuel_g,
             "l_per_100km": litres / (distance_km / 100.0) if distance_km > 0 else 0.0,
+            "last_cycle_grams": last_fuel_g,
+            "last_cycle_l_per_100km": last_litres / (last_km / 100.0) if last_km > 0 else 0.0,
         },
         "engine_off_s": float(np.count_nonzero(~r.engine_on.astype(bool)) * dt),
         "engine_stalls": r.stalls,

@@ -19,7 +19,7 @@ from isg_hil.driver import ConventionalPiDriver, DriverKnowledge, RuleBasedDrive
 from isg_hil.driver.base import DriverOutput, PedalLag, Perception
 from isg_hil.hcu import VARIANTS, HcuStrategy
 from isg_hil.hcu.regen import RegenStrategy
-from isg_hil.nodes import BmsNode, EmsNode, McuNode, TcuNode
+from isg_hil.nodes import BmsNode, BrakeNode, EmsNode, McuNode, TcuNode
 from isg_hil.plant import Actuators, Battery, EngineModel, IsgModel, Plant, PlantState, VehicleModel
 from isg_hil.signals import ClutchState, HcuCommands, IsgMode, VehicleStatus
 
@@ -55,6 +55,7 @@ class Car:
     mcu: McuNode
     tcu: TcuNode
     bms: BmsNode
+    brakes: BrakeNode
     hcu: HcuStrategy
     knowledge: DriverKnowledge
     battery: Battery
@@ -86,7 +87,7 @@ def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
                                 hcu.pedal if cal.driver.common.knows_pedal_map else None)
     return Car(plant, state, EmsNode(engine, cal.ems, opts.cycle_s), McuNode(isg, battery),
                TcuNode(cal.tcu, cal.ems.idle_speed_rad_s, opts.cycle_s), BmsNode(cal.bms, battery),
-               hcu, knowledge, battery, vehicle, int(round(ratio)))
+               BrakeNode(cal.vehicle.brake_force_max_N, blended=hcu.regen_mode in ("reg1", "reg2")), hcu, knowledge, battery, vehicle, int(round(ratio)))
 
 
 def build_driver(name: str, cycle: DriveCycle, cal: config.Calibration, knowledge: DriverKnowledge, cycle_s: float):
@@ -132,7 +133,8 @@ def apply_commands(car: Car, cmd: HcuCommands, drv: DriverOutput, act: Actuators
     act.isg_regen = cmd.isg_mode == IsgMode.REGEN
     car.bms.step(cmd.contactor_request, s.soc, act.isg_torque, s.omega)
     act.gear, act.clutch_torque = car.tcu.step(cmd, s.omega, s.slip, s.stuck)
-    act.brake_force = car.vehicle.brake_force(drv.beta)
+    regen_torque = act.isg_torque if act.isg_regen else 0.0
+    act.brake_force = car.brakes.force(drv.beta, regen_torque, car.vehicle.speed_ratio(act.gear))
 
 
 @dataclass
@@ -146,6 +148,8 @@ class RunResult:
     beta: np.ndarray
     soc: np.ndarray
     engine_on: np.ndarray
+    fuel_g: np.ndarray              # cumulative, per controller cycle
+    distance_m_log: np.ndarray      # cumulative, per controller cycle
     timeseries: list = field(default_factory=list)
     energy_J: dict = field(default_factory=dict)
     fuel_kg: float = 0.0
@@ -164,7 +168,7 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
     driver = build_driver(opts.driver, cycle, cal, car.knowledge, opts.cycle_s)
     brake_switch_above = cal.hcu.pedal.brake_switch_above
     n = len(cycle.speed_m_s)
-    v_log, a_log, b_log, soc_log, on_log = (np.empty(n) for _ in range(5))
+    v_log, a_log, b_log, soc_log, on_log, fuel_log, dist_log = (np.empty(n) for _ in range(7))
     rows: list[tuple] = []
     log_every = max(1, int(round(opts.log_every_s / opts.cycle_s)))
     progress_every = max(1, n // 200)
@@ -181,6 +185,7 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
         apply_commands(car, cmd, drv, act)
         v_log[k], a_log[k], b_log[k], soc_log[k] = s.v, drv.alpha, drv.beta, s.soc
         on_log[k] = car.ems.running
+        fuel_log[k], dist_log[k] = s.fuel_kg, s.distance_m
         if k % log_every == 0:
             rows.append((k * opts.cycle_s, speed[k] * 3.6, s.v * 3.6, drv.alpha, drv.beta, drv.state, act.gear,
                          s.omega * 9.549296585513721, car.ems.brake_torque, s.omega * 9.549296585513721,
@@ -193,5 +198,6 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
     wall = time.perf_counter() - started
     if progress is not None:
         progress(1.0)
-    return RunResult(cycle, opts, opts.cycle_s, speed.copy(), v_log, a_log, b_log, soc_log, on_log, rows,
+    return RunResult(cycle, opts, opts.cycle_s, speed.copy(), v_log, a_log, b_log, soc_log, on_log,
+                     fuel_log * 1000.0, dist_log, rows,
                      dict(s.energy), s.fuel_kg, s.distance_m, wall, car.ems.stalls, car.hcu.regen_mode)

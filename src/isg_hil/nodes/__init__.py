@@ -2,8 +2,9 @@
 inputs, and reports its status. They run at their own cycle time (10 ms by default)."""
 
 from isg_hil.nodes.bms import BmsNode
+from isg_hil.nodes.brakes import BrakeNode
 from isg_hil.nodes.ems import EmsNode
 from isg_hil.nodes.mcu import McuNode
 from isg_hil.nodes.tcu import TcuNode
 
-__all__ = ["BmsNode", "EmsNode", "McuNode", "TcuNode"]
+__all__ = ["BmsNode", "BrakeNode", "EmsNode", "McuNode", "TcuNode"]

@@ -1,0 +1,180 @@
+"""`isg-hil` command line: `simulate` (offline closed loop) and `plot`.
+
+User mistakes (bad options, bad calibration, a missing run directory) end with one line on
+stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+from isg_hil import config, metrics, sim
+from isg_hil.cycles import CYCLES, CycleError, load_cycle
+from isg_hil.driver import DRIVERS
+from isg_hil.hcu import REGEN_MODES, VARIANTS
+from isg_hil.plot import PlotError, plot_run
+
+USER_ERRORS = (config.ConfigError, CycleError, sim.SimulationError, PlotError)
+
+
+class UserError(Exception):
+    """A mistake in the command line."""
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _repeat(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cycle", default="nedc", choices=sorted(CYCLES), help="drive cycle (default nedc)")
+    p.add_argument("--repeat", type=_repeat, default=1, help="run the cycle N times in series (default 1)")
+    p.add_argument("--from", dest="t_from", type=_seconds, default=None, metavar="S", help="start of the segment (s)")
+    p.add_argument("--to", dest="t_to", type=_seconds, default=None, metavar="S", help="end of the segment (s)")
+    p.add_argument("--driver", default="lookahead", choices=DRIVERS, help="driver model (default lookahead)")
+    p.add_argument("--regen", default="reg3", choices=REGEN_MODES, help="regenerative braking (default reg3)")
+    p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS), help="vehicle variant of Table 3")
+    p.add_argument("--dt", type=_positive_float, default=0.001, metavar="SECONDS", help="plant step (default 0.001)")
+    p.add_argument("--soc", type=float, default=None, help="initial SoC (default bms.toml soc_initial)")
+    p.add_argument("--ecus", type=Path, default=None, help="calibration directory (default: the repository's ecus/)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="isg-hil", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("simulate", help="run a drive cycle offline, closed loop, as fast as possible")
+    add_run_options(p)
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<timestamp>)")
+    p.add_argument("--quiet", action="store_true", help="print only the run directory")
+
+    p = sub.add_parser("plot", help="draw the figures of a run directory")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="figure directory (default: the run directory)")
+    p.add_argument("--format", action="append", choices=("png", "svg"), help="figure format (default png)")
+    return parser
+
+
+def _progress(quiet: bool):
+    """A rich progress bar on a terminal; nothing otherwise."""
+    if quiet or not sys.stderr.isatty():
+        return None, None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn("[bold]simulating"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
+                   TimeRemainingColumn(), transient=True)
+    task = bar.add_task("run", total=1.0)
+    return bar, (lambda fraction: bar.update(task, completed=fraction))
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    cal = config.load_calibration(args.ecus)
+    if args.soc is not None and not cal.bms.soc_hard_min < args.soc < cal.bms.soc_hard_max:
+        raise UserError(f"--soc {args.soc:g} must lie inside the battery's hard limits "
+                        f"({cal.bms.soc_hard_min:g}, {cal.bms.soc_hard_max:g})")
+    opts = sim.RunOptions(driver=args.driver, regen=args.regen, variant=args.variant, dt=args.dt, soc_initial=args.soc)
+    cycle = load_cycle(args.cycle, opts.cycle_s, args.repeat, args.t_from, args.t_to)
+    out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create run directory {out}: {exc.strerror}") from None
+    bar, progress = _progress(args.quiet)
+    if bar is not None:
+        with bar:
+            result = sim.run(cycle, cal, opts, progress)
+    else:
+        result = sim.run(cycle, cal, opts)
+    summary = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, args.cycle, args.repeat)
+    summary["segment_s"] = [args.t_from or 0.0, args.t_to if args.t_to is not None else None]
+    write_run(out, summary, result.timeseries)
+    if args.quiet:
+        print(out)
+    else:
+        print_summary(out, summary)
+    return 0
+
+
+def write_run(out: Path, summary: dict, rows: list) -> None:
+    with (out / "timeseries.csv").open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(sim.TIMESERIES_COLUMNS)
+        writer.writerows([f"{x:.6g}" if isinstance(x, float) else x for x in row] for row in rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def print_summary(out: Path, s: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{s['cycle']} x{s['repeat']}  driver={s['driver']} regen={s['regen']} variant={s['variant']}")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    e, err = s["energy_kJ"], s["speed_error_kmh"]
+    for name, value in [
+        ("distance", f"{s['distance_km']:.3f} km"),
+        ("speed error rms / max", f"{err['rms']:.2f} / {err['max_abs']:.2f} km/h"),
+        ("outside tolerance", f"{err['outside_tolerance_s']:.2f} s"),
+        ("pedal switches", f"{s['pedal']['switches']} ({s['pedal']['switches_per_min']:.2f}/min)"),
+        ("air / roll", f"{e['air']:.0f} / {e['roll']:.0f} kJ"),
+        ("engine loss / kinetic", f"{e['engine_loss']:.0f} / {e['kinetic']:.0f} kJ"),
+        ("mech brake / regen", f"{e['mech_brake']:.0f} / {e['regen']:.0f} kJ"),
+        ("SoC start -> end", f"{s['soc']['start']:.3f} -> {s['soc']['end']:.3f}"),
+        ("fuel", f"{s['fuel']['grams']:.1f} g, {s['fuel']['l_per_100km']:.2f} L/100 km"),
+        ("real-time factor", f"{s['realtime_factor']:.0f}x"),
+    ]:
+        table.add_row(name, value)
+    Console().print(table)
+    print(out)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    for path in plot_run(args.run_dir, args.out, tuple(args.format or ["png"])):
+        print(path)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return {"simulate": cmd_simulate, "plot": cmd_plot}[args.command](args)
+    except (UserError, *USER_ERRORS) as exc:
+        print(f"isg-hil: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("isg-hil: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

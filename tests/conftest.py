@@ -1,0 +1,20 @@
+from functools import lru_cache
+
+import pytest
+
+from isg_hil import config, metrics, sim
+from isg_hil.cycles import load_cycle
+
+
+@pytest.fixture(scope="session")
+def cal():
+    return config.load_calibration()
+
+
+@lru_cache(maxsize=None)
+def summary_of(t_to=None, driver="lookahead", regen="reg3", variant="torquesplit", dt=0.001, repeat=1, t_from=None):
+    """Run the offline loop once per option set for the whole test session."""
+    cal = config.load_calibration()
+    cycle = load_cycle("nedc", 0.01, repeat, t_from, t_to)
+    result = sim.run(cycle, cal, sim.RunOptions(driver=driver, regen=regen, variant=variant, dt=dt))
+    return metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, "nedc", repeat)
