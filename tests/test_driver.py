@@ -31,3 +31,21 @@ def test_total_equivalent_mass_eq_15(knowledge, cal):
     r_v = cal.tcu.gear_ratios[0] * cal.tcu.final_drive_ratio / cal.vehicle.wheel_radius_m
     expected = cal.vehicle.mass_kg + 0.15 * r_v ** 2 + cal.vehicle.wheel_inertia_kgm2 / cal.vehicle.wheel_radius_m ** 2
     assert knowledge.m_star[1] == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("law", ["speed", "error", "pid", "2dof"])
+def test_every_u_law_drives_the_first_ece_hill(cal, law):
+    import dataclasses
+
+    from isg_hil import metrics
+    from isg_hil.cycles import load_cycle
+
+    driver = dataclasses.replace(cal.driver, lookahead=dataclasses.replace(cal.driver.lookahead, law=law))
+    cal = dataclasses.replace(cal, driver=driver)
+    cycle = load_cycle("nedc", 0.01, 1, 0, 50)
+    result = sim.run(cycle, cal, sim.RunOptions())
+    s = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, "nedc", 1)
+    # the D-term on the actual acceleration (error, pid) slows the response (eq. 40): they fall behind
+    tolerance = 0.05 if law in ("speed", "2dof") else 0.15
+    assert s["distance_km"] * 1000 == pytest.approx(cycle.distance_m, rel=tolerance)   # ECE-15's first hill
+    assert s["speed_error_kmh"]["max_abs"] < 6.0

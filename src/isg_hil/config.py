@@ -170,7 +170,7 @@ class Lookahead:
     p_gain: float = _num(0, 1e5)
     i_gain: float = _num(0, 1e5)
     lookahead_time_s: float = _num(0.05, 10)
-    law: str = _choice("speed", "error", "pid")
+    law: str = _choice("speed", "error", "pid", "2dof")
     c_pass: float = _num(0, 2)
     c_reg: float = _num(0, 2)
     c_1reg: float = _num(0, 2)

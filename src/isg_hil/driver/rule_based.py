@@ -4,6 +4,7 @@ Control power (eq. 36):  P_ctr = u v_d + P_res(v_d), with the u-law of eq. 37/38
     speed look-ahead:  u = PI(e_v) + D A_d(t, t+T)
     error look-ahead:  u = PI(e_v) + D [A_d(t, t+T) - A(t-T, t)]
     PID:               u = PI(e_v) + D [A_d(t-T, t) - A(t-T, t)]
+    two-degree-of-freedom (eq. 17, no look-ahead): u = PI(e_v) + m* dv_d/dt
 with PI(e_v) = P e_v + I int(e_v) (eq. 19), D = m* (eq. 15) and T = t_ad. With the speed law
 this is eq. 35; dividing by v_d gives the control force, well defined at launch.
 
@@ -65,6 +66,8 @@ class RuleBasedDriver:
         d_gain = self.know.m_star[gear]
         if self.law == "speed":
             d_term = d_gain * a_d_ahead
+        elif self.law == "2dof":
+            d_term = d_gain * (speed[min(k + 1, self.last)] - v_d) / self.dt             # eq. 17
         elif self.law == "error":
             d_term = d_gain * (a_d_ahead - a_past)
         else:
