@@ -61,6 +61,7 @@ class Car:
     battery: Battery
     vehicle: VehicleModel
     steps_per_cycle: int
+    power_limits: tuple = (0.0, 0.0)   # the BMS's (charge, discharge) limits of this cycle
 
 
 def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
@@ -114,6 +115,7 @@ def read_status(car: Car, drv: DriverOutput, status: VehicleStatus, brake_switch
     status.fuel_rate = ems.fuel_rate_kg_s * 1000.0
     charge, discharge = bms.power_limits(s.soc)
     motor, generator = mcu.limits(omega, charge, discharge, bms.contactor_closed)
+    car.power_limits = (charge, discharge)
     status.isg_speed, status.isg_torque = omega, mcu.torque
     status.isg_motor_limit, status.isg_generator_limit = motor, generator
     status.gear_actual, status.clutch_state = tcu.gear, tcu.state
@@ -128,7 +130,7 @@ def apply_commands(car: Car, cmd: HcuCommands, drv: DriverOutput, act: Actuators
     """One cycle of the plant-side ECUs: the latest HCU commands become actuator inputs."""
     s = car.state
     act.combustion_torque, act.fuel_per_joule = car.ems.step(cmd, s.omega)
-    charge, discharge = car.bms.power_limits(s.soc)
+    charge, discharge = car.power_limits            # read this cycle by read_status
     act.isg_torque = car.mcu.step(cmd, s.omega, charge, discharge, car.bms.contactor_closed)
     act.isg_regen = cmd.isg_mode == IsgMode.REGEN
     car.bms.step(cmd.contactor_request, s.soc, act.isg_torque, s.omega)

@@ -87,6 +87,9 @@ class Plant:
         delta = self.delta
         denom = m_v + r_v * r_v * J_e
         w, v, soc = s.omega, s.v, s.soc
+        if w == 0.0 and v == 0.0 and T_comb == 0.0 and T_isg <= 0.0 and T_isg >= 0.0:
+            s.clutch_torque, s.slip, s.stuck = 0.0, 0.0, False
+            return                        # engine and car at rest, no torque: every derivative is zero
         e_air = e_roll = e_fric = e_brk = e_clt = 0.0
         e_mot = e_gen = 0.0
         fuel = dist = 0.0
