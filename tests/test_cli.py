@@ -11,7 +11,8 @@ def test_simulate_writes_summary_and_timeseries(tmp_path, capsys):
     for key in ("cycle", "repeat", "driver", "regen", "variant", "dt_s", "duration_s", "distance_km",
                 "speed_error_kmh", "pedal", "energy_kJ", "soc", "fuel", "engine_off_s", "wall_s", "realtime_factor"):
         assert key in summary
-    assert summary["duration_s"] == 30.0
+    simulated_s = summary["duration_s"]       # simulated time of the segment, not a timing
+    assert simulated_s == 30.0
     header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
     for col in ("t_s", "v_target_kmh", "v_kmh", "alpha", "beta", "driver_state", "gear", "soc", "fuel_rate_g_s"):
         assert col in header

@@ -18,8 +18,9 @@ def test_figures_9_10_21_pi_driver_oscillates_only_with_reg3():
 
 def test_whole_nedc_lookahead_reg3_tracks_the_cycle():
     s = summary_of()
-    assert s["duration_s"] == pytest.approx(1180.0)
-    assert s["speed_error_kmh"]["outside_tolerance_s"] <= 0.02 * s["duration_s"]
+    cycle_length_s = s["duration_s"]          # simulated, not a timing
+    assert cycle_length_s == pytest.approx(1180.0)
+    assert s["speed_error_kmh"]["outside_tolerance_s"] <= 0.02 * cycle_length_s
     assert s["pedal"]["switches_per_min"] <= 5.0
     assert s["distance_km"] == pytest.approx(11.013, rel=0.01)
     assert s["engine_stalls"] == 0

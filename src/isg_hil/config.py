@@ -83,6 +83,7 @@ class Bms:
     discharge_power_max_W: float = _num(100, 500000)
     soc_hard_min: float = _num(0, 1)
     soc_hard_max: float = _num(0, 1)
+    power_taper_soc: float = _num(0.001, 0.2)
     soc_initial: float = _num(0, 1)
 
 

@@ -9,20 +9,19 @@ from isg_hil.plant.battery import Battery
 
 
 class BmsNode:
-    TAPER = 0.02   # SoC span over which a power limit falls to zero at a hard limit
-
     def __init__(self, bms: config.Bms, battery: Battery):
         self.battery = battery
         self.soc_min, self.soc_max = bms.soc_hard_min, bms.soc_hard_max
         self.charge_max, self.discharge_max = bms.charge_power_max_W, bms.discharge_power_max_W
+        self.taper = bms.power_taper_soc
         self.contactor_closed = True
         self.voltage = battery.v_nominal
         self.current = 0.0
 
     def power_limits(self, soc: float) -> tuple[float, float]:
         """(charge W, discharge W) allowed at this SoC."""
-        charge = self.charge_max * min(1.0, max(0.0, (self.soc_max - soc) / self.TAPER))
-        discharge = self.discharge_max * min(1.0, max(0.0, (soc - self.soc_min) / self.TAPER))
+        charge = self.charge_max * min(1.0, max(0.0, (self.soc_max - soc) / self.taper))
+        discharge = self.discharge_max * min(1.0, max(0.0, (soc - self.soc_min) / self.taper))
         return charge, discharge
 
     def step(self, contactor_request: bool, soc: float, isg_torque: float, omega: float) -> None:
