@@ -52,6 +52,7 @@ class EmsNode:
             t_max = eng.max_torque(omega) + friction
             error = self.idle_speed - omega
             self.idle_integral = min(max(self.idle_integral + self.ki * error * self.dt, 0.0), t_max)
+            # the governor acts only near idle (within 20 rad/s above it); far above idle it is no floor
             idle_floor = friction + self.kp * error + self.idle_integral if error > -20.0 else 0.0
             if cmd.engine_mode == EngineMode.FUEL_CUT and omega > self.fuel_cut_min:
                 requested = 0.0

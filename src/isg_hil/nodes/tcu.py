@@ -54,6 +54,7 @@ class TcuNode:
         elif self.gear == 0:
             self.clutch_torque, self.state = 0.0, ClutchState.OPEN
         elif self.state == ClutchState.LOCKED and abs(slip) < 10.0 * self.lock_slip:
+            # stays clamped; only a real overload slip (10 x the lock threshold) re-enters eq. 13
             self.clutch_torque = self.torque_max
         elif stuck or (self.state != ClutchState.OPEN and abs(slip) < self.lock_slip and self.clutch_torque > 0.0):
             self.state, self.clutch_torque = ClutchState.LOCKED, self.torque_max
