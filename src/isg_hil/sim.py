@@ -62,6 +62,7 @@ class Car:
     vehicle: VehicleModel
     steps_per_cycle: int
     power_limits: tuple = (0.0, 0.0)   # the BMS's (charge, discharge) limits of this cycle
+    isg_limits: tuple = (0.0, 0.0)     # the MCU's (motoring, generating) limits of this cycle
 
 
 def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
@@ -116,6 +117,7 @@ def read_status(car: Car, drv: DriverOutput, status: VehicleStatus, brake_switch
     charge, discharge = bms.power_limits(s.soc)
     motor, generator = mcu.limits(omega, charge, discharge, bms.contactor_closed)
     car.power_limits = (charge, discharge)
+    car.isg_limits = (motor, generator)
     status.isg_speed, status.isg_torque = omega, mcu.torque
     status.isg_motor_limit, status.isg_generator_limit = motor, generator
     status.gear_actual, status.clutch_state = tcu.gear, tcu.state
@@ -130,8 +132,8 @@ def apply_commands(car: Car, cmd: HcuCommands, drv: DriverOutput, act: Actuators
     """One cycle of the plant-side ECUs: the latest HCU commands become actuator inputs."""
     s = car.state
     act.combustion_torque, act.fuel_per_joule = car.ems.step(cmd, s.omega)
-    charge, discharge = car.power_limits            # read this cycle by read_status
-    act.isg_torque = car.mcu.step(cmd, s.omega, charge, discharge, car.bms.contactor_closed)
+    motor, generator = car.isg_limits               # read this cycle by read_status
+    act.isg_torque = car.mcu.step(cmd, motor, generator, car.bms.contactor_closed)
     act.isg_regen = cmd.isg_mode == IsgMode.REGEN
     car.bms.step(cmd.contactor_request, s.soc, act.isg_torque, s.omega)
     act.gear, act.clutch_torque = car.tcu.step(cmd, s.omega, s.slip, s.stuck)

@@ -27,9 +27,9 @@ class McuNode:
         generator = min(envelope, charge_limit_W / (self.battery.eta_charge * omega))
         return motor, generator
 
-    def step(self, cmd: HcuCommands, omega: float, charge_limit_W: float, discharge_limit_W: float,
-             contactor: bool) -> float:
-        self.motor_limit, self.generator_limit = self.limits(omega, charge_limit_W, discharge_limit_W, contactor)
+    def step(self, cmd: HcuCommands, motor_limit: float, generator_limit: float, contactor: bool) -> float:
+        """Apply the request within this cycle's `limits` (computed once, also reported as status)."""
+        self.motor_limit, self.generator_limit = motor_limit, generator_limit
         if self.isg is None or not contactor or cmd.isg_mode == IsgMode.OFF:
             self.torque = 0.0
         elif cmd.isg_mode == IsgMode.CRANK:
