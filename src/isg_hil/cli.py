@@ -1,4 +1,5 @@
-"""`isg-hil` command line: `simulate` (offline closed loop) and `plot`.
+"""`isg-hil` command line: `simulate` (offline closed loop), `plot`, and the bus commands
+`plant`, `hcu`, `run`, `trace` (`isg_hil.shell.commands`).
 
 User mistakes (bad options, bad calibration, a missing run directory) end with one line on
 stderr and exit status 2, never a traceback.
@@ -17,9 +18,16 @@ from isg_hil import config, metrics, sim
 from isg_hil.cycles import CYCLES, CycleError, load_cycle
 from isg_hil.driver import DRIVERS
 from isg_hil.hcu import REGEN_MODES, VARIANTS
+from isg_hil.bus.codec import ContractError
+from isg_hil.bus.embedded import EmbeddedBusError
+from isg_hil.bus.selection import BusSelectionError
+from isg_hil.bus.trace import TraceError
 from isg_hil.plot import PlotError, plot_run
+from isg_hil.shell import commands as bus_commands
+from isg_hil.shell.common import BenchError
 
-USER_ERRORS = (config.ConfigError, CycleError, sim.SimulationError, PlotError)
+USER_ERRORS = (config.ConfigError, CycleError, sim.SimulationError, PlotError, ContractError, BusSelectionError,
+               BenchError, TraceError, EmbeddedBusError)
 
 
 class UserError(Exception):
@@ -72,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", type=Path, default=None, help="figure directory (default: the run directory)")
     p.add_argument("--format", action="append", choices=("png", "svg"), help="figure format (default png)")
+    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot,
+                                  **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
     return parser
 
 
@@ -157,7 +167,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return {"simulate": cmd_simulate, "plot": cmd_plot}[args.command](args)
+        return args.handlers[args.command](args)
     except (UserError, *USER_ERRORS) as exc:
         print(f"isg-hil: error: {exc}", file=sys.stderr)
         return 2

@@ -18,6 +18,7 @@ from isg_hil.cycles import DriveCycle
 from isg_hil.driver import ConventionalPiDriver, DriverKnowledge, RuleBasedDriver
 from isg_hil.driver.base import DriverOutput, PedalLag, Perception
 from isg_hil.hcu import VARIANTS, HcuStrategy
+from isg_hil.hcu.pedal import PedalInterpreter
 from isg_hil.hcu.regen import RegenStrategy
 from isg_hil.nodes import BmsNode, BrakeNode, EmsNode, McuNode, TcuNode
 from isg_hil.plant import Actuators, Battery, EngineModel, IsgModel, Plant, PlantState, VehicleModel
@@ -28,6 +29,9 @@ TIMESERIES_COLUMNS = (
     "engine_torque_Nm", "isg_speed_rpm", "isg_torque_Nm", "clutch_torque_Nm", "clutch_slip_rad_s",
     "brake_force_N", "soc", "fuel_rate_g_s", "engine_state",
 )
+
+
+RPM_PER_RAD_S = 30.0 / 3.141592653589793
 
 
 class SimulationError(ValueError):
@@ -56,7 +60,7 @@ class Car:
     tcu: TcuNode
     bms: BmsNode
     brakes: BrakeNode
-    hcu: HcuStrategy
+    regen_mode: str                    # the regeneration in effect (the variant may have none)
     knowledge: DriverKnowledge
     battery: Battery
     vehicle: VehicleModel
@@ -82,14 +86,29 @@ def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
                   cal.tcu.clutch.stick_band_rad_s, opts.dt)
     soc0 = cal.bms.soc_initial if opts.soc_initial is None else opts.soc_initial
     state = PlantState(omega=cal.ems.idle_speed_rad_s, v=0.0, soc=soc0)
-    hcu = HcuStrategy(cal, variant, opts.regen, engine.eline, opts.cycle_s)
-    regen_model = RegenStrategy(hcu.regen_mode, cal.hcu, cal.vehicle.brake_force_max_N)
+    regen_mode = variant.effective_regen(opts.regen)
+    regen_model = RegenStrategy(regen_mode, cal.hcu, cal.vehicle.brake_force_max_N)
     knowledge = DriverKnowledge(vehicle, engine, isg if variant.torque_split else None, regen_model,
                                 cal.ems.fuel_cut_min_speed_rad_s, cal.ems.idle_speed_rad_s,
-                                hcu.pedal if cal.driver.common.knows_pedal_map else None)
+                                PedalInterpreter(cal.hcu.pedal) if cal.driver.common.knows_pedal_map else None)
     return Car(plant, state, EmsNode(engine, cal.ems, opts.cycle_s), McuNode(isg, battery),
                TcuNode(cal.tcu, cal.ems.idle_speed_rad_s, opts.cycle_s), BmsNode(cal.bms, battery),
-               BrakeNode(cal.vehicle.brake_force_max_N, blended=hcu.regen_mode in ("reg1", "reg2")), hcu, knowledge, battery, vehicle, int(round(ratio)))
+               BrakeNode(cal.vehicle.brake_force_max_N, blended=regen_mode in ("reg1", "reg2")), regen_mode,
+               knowledge, battery, vehicle, int(round(ratio)))
+
+
+def build_hcu(cal: config.Calibration, opts: RunOptions) -> HcuStrategy:
+    """Our HCU strategy; it knows the engine only through its calibrated E-line."""
+    if opts.variant not in VARIANTS:
+        raise SimulationError(f"unknown variant '{opts.variant}' (known: {', '.join(VARIANTS)})")
+    variant = VARIANTS[opts.variant]
+    eline = EngineModel(getattr(cal.ems, variant.engine), cal.ems).eline
+    return HcuStrategy(cal, variant, opts.regen, eline, opts.cycle_s)
+
+
+def check_cycle_sampling(cycle: DriveCycle, opts: RunOptions) -> None:
+    if abs(cycle.dt - opts.cycle_s) > 1e-12:
+        raise SimulationError(f"the cycle is sampled every {cycle.dt:g} s, the controllers run every {opts.cycle_s:g} s")
 
 
 def build_driver(name: str, cycle: DriveCycle, cal: config.Calibration, knowledge: DriverKnowledge, cycle_s: float):
@@ -163,38 +182,61 @@ class RunResult:
     regen_effective: str = "off"
 
 
+class Recorder:
+    """The per-cycle logs of a run and the 20 Hz timeseries; shared by the offline and bus loops."""
+
+    def __init__(self, cycle: DriveCycle, opts: RunOptions):
+        n = len(cycle.speed_m_s)
+        self.cycle, self.opts = cycle, opts
+        self.v, self.alpha, self.beta, self.soc, self.engine_on, self.fuel, self.dist = (np.empty(n) for _ in range(7))
+        self.rows: list[tuple] = []
+        self.log_every = max(1, int(round(opts.log_every_s / opts.cycle_s)))
+        self.count = 0
+
+    def record(self, k: int, car: Car, drv: DriverOutput, act: Actuators) -> None:
+        s = car.state
+        self.v[k], self.alpha[k], self.beta[k], self.soc[k] = s.v, drv.alpha, drv.beta, s.soc
+        self.engine_on[k] = car.ems.running
+        self.fuel[k], self.dist[k] = s.fuel_kg, s.distance_m
+        self.count = k + 1
+        if k % self.log_every == 0:
+            rpm = s.omega * RPM_PER_RAD_S
+            self.rows.append((k * self.opts.cycle_s, self.cycle.speed_m_s[k] * 3.6, s.v * 3.6, drv.alpha, drv.beta,
+                              drv.state, act.gear, rpm, car.ems.brake_torque, rpm, act.isg_torque, s.clutch_torque,
+                              s.slip, act.brake_force, s.soc, car.ems.fuel_rate_kg_s * 1000.0, int(car.ems.state)))
+
+    def result(self, car: Car, wall_s: float) -> RunResult:
+        """The run so far (a run stopped early is cut to the cycles it completed)."""
+        n, s, opts = self.count, car.state, self.opts
+        cycle = self.cycle if n == len(self.cycle.speed_m_s) else self.cycle.truncated(n)
+        return RunResult(cycle, opts, opts.cycle_s, cycle.speed_m_s.copy(), self.v[:n].copy(), self.alpha[:n].copy(),
+                         self.beta[:n].copy(), self.soc[:n].copy(), self.engine_on[:n].copy(), self.fuel[:n] * 1000.0,
+                         self.dist[:n].copy(), self.rows, dict(s.energy), s.fuel_kg, s.distance_m, wall_s,
+                         car.ems.stalls, car.regen_mode)
+
+
 def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
         progress: Callable[[float], None] | None = None) -> RunResult:
     """Drive `cycle` closed loop as fast as the CPU allows."""
-    if abs(cycle.dt - opts.cycle_s) > 1e-12:
-        raise SimulationError(f"the cycle is sampled every {cycle.dt:g} s, the controllers run every {opts.cycle_s:g} s")
+    check_cycle_sampling(cycle, opts)
     car = build_car(cal, opts)
+    hcu = build_hcu(cal, opts)
     driver = build_driver(opts.driver, cycle, cal, car.knowledge, opts.cycle_s)
     brake_switch_above = cal.hcu.pedal.brake_switch_above
     n = len(cycle.speed_m_s)
-    v_log, a_log, b_log, soc_log, on_log, fuel_log, dist_log = (np.empty(n) for _ in range(7))
-    rows: list[tuple] = []
-    log_every = max(1, int(round(opts.log_every_s / opts.cycle_s)))
+    rec = Recorder(cycle, opts)
     progress_every = max(1, n // 200)
     status, act = VehicleStatus(), Actuators()
     s, plant, steps = car.state, car.plant, car.steps_per_cycle
-    speed = cycle.speed_m_s
     lag = PedalLag(cal.driver.common.pedal_lag_s, opts.cycle_s)
     perceive = Perception(cal.driver.common.reaction_delay_s, opts.cycle_s)
     started = time.perf_counter()
     for k in range(n):
         drv = lag(driver.step(k, perceive(s.v)))
         read_status(car, drv, status, brake_switch_above)
-        cmd = car.hcu.step(status)
+        cmd = hcu.step(status)
         apply_commands(car, cmd, drv, act)
-        v_log[k], a_log[k], b_log[k], soc_log[k] = s.v, drv.alpha, drv.beta, s.soc
-        on_log[k] = car.ems.running
-        fuel_log[k], dist_log[k] = s.fuel_kg, s.distance_m
-        if k % log_every == 0:
-            rows.append((k * opts.cycle_s, speed[k] * 3.6, s.v * 3.6, drv.alpha, drv.beta, drv.state, act.gear,
-                         s.omega * 9.549296585513721, car.ems.brake_torque, s.omega * 9.549296585513721,
-                         act.isg_torque, s.clutch_torque, s.slip, act.brake_force, s.soc,
-                         car.ems.fuel_rate_kg_s * 1000.0, int(car.ems.state)))
+        rec.record(k, car, drv, act)
         if k < n - 1:
             plant.advance(s, act, steps)
         if progress is not None and k % progress_every == 0:
@@ -202,6 +244,4 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
     wall = time.perf_counter() - started
     if progress is not None:
         progress(1.0)
-    return RunResult(cycle, opts, opts.cycle_s, speed.copy(), v_log, a_log, b_log, soc_log, on_log,
-                     fuel_log * 1000.0, dist_log, rows,
-                     dict(s.energy), s.fuel_kg, s.distance_m, wall, car.ems.stalls, car.hcu.regen_mode)
+    return rec.result(car, wall)

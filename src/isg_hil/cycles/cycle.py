@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 
 import numpy as np
@@ -55,6 +55,12 @@ class DriveCycle:
     @property
     def distance_m(self) -> float:
         return float(np.trapezoid(self.speed_m_s, dx=self.dt))
+
+    def truncated(self, samples: int) -> "DriveCycle":
+        """The first `samples` samples (what a run stopped early has driven)."""
+        return replace(self, speed_m_s=self.speed_m_s[:samples], gear=self.gear[:samples],
+                       clutch_open=self.clutch_open[:samples], gear_change=self.gear_change[:samples],
+                       repeat_length=min(self.repeat_length, samples))
 
 
 def _read_segments(table: str) -> list[Segment]:

@@ -1,0 +1,201 @@
+"""The DBC as the bus contract: which message carries which field, in which unit, protected how.
+
+Nothing about frames is written in Python a second time. A signal maps onto the field of
+`VehicleStatus` (frames the plant side sends) or `HcuCommands` (frames the HCU sends) whose name is
+the signal's name in snake case (`IsgMotorLimit` -> `isg_motor_limit`), and the DBC unit says how to
+convert to the SI unit of that field (`rpm` -> rad/s, `%` -> fraction, ...). Every message has the
+E2E profile 2 layout: byte 0 a CRC-8 computed by `cantools.autosar`, bits 8..11 an alive counter;
+the message's data ID, cycle time and safe state are DBC attributes.
+
+A DBC that breaks these rules is refused at load with a one-line `ContractError`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import cantools
+from cantools.autosar.end_to_end import compute_profile2_crc
+
+from isg_hil.signals import HcuCommands, VehicleStatus
+
+
+
+def default_dbc() -> Path:
+    """`$ISG_HIL_DBC`, else the repository's `dbc/isg_hybrid.dbc`, else `./dbc/isg_hybrid.dbc`."""
+    env = os.environ.get("ISG_HIL_DBC")
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parents[3] / "dbc" / "isg_hybrid.dbc"
+    return repo if repo.is_file() else Path("dbc") / "isg_hybrid.dbc"
+
+
+#: DBC unit -> factor that turns a physical DBC value into the SI unit of the dataclass field.
+UNIT_TO_SI = {
+    "": 1.0, "Nm": 1.0, "V": 1.0, "A": 1.0, "g/s": 1.0,
+    "rpm": 2.0 * math.pi / 60.0, "km/h": 1.0 / 3.6, "%": 0.01, "kW": 1000.0,
+}
+COUNTER_MODULO = 16
+FIELD_KINDS = {"bool": bool, "int": int, "float": float}
+
+
+class ContractError(ValueError):
+    """The DBC does not load or does not fit the bus contract (one-line message)."""
+
+
+def _snake(name: str) -> str:
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
+
+
+@dataclass(frozen=True)
+class SignalBinding:
+    signal: str
+    field: str
+    to_si: float
+    minimum: float
+    maximum: float
+    kind: type              # bool, int or float: the field's type
+    safe_value: float       # the DBC start value, in the field's SI unit
+
+
+class MessageCodec:
+    """Encode one dataclass's fields into one message and back, with E2E protection."""
+
+    def __init__(self, message, bindings: list[SignalBinding]):
+        self.message = message
+        self.name: str = message.name
+        self.frame_id: int = message.frame_id
+        self.length: int = message.length
+        self.sender: str = message.senders[0]
+        self.cycle_s: float = message.cycle_time / 1000.0
+        self.data_id: int = int(message.dbc.attributes["E2EDataID"].value)
+        self.hold_last_on_timeout: bool = _attribute(message, "SafeStateOnTimeout") == "HoldLastValid"
+        self.bindings = bindings
+        self.crc_signal = f"{self.name}_CRC"
+        self.counter_signal = f"{self.name}_Counter"
+        self._raw = {self.crc_signal: 0, self.counter_signal: 0}
+
+    def encode(self, source, counter: int) -> bytes:
+        """The frame payload for the fields of `source`, with `counter` and its CRC.
+
+        Values are clamped into the DBC range here (the range is checked once per value, not by
+        cantools' strict mode), so an out-of-range value saturates instead of wrapping around.
+        """
+        data = self._raw
+        for b in self.bindings:
+            value = getattr(source, b.field) / b.to_si
+            data[b.signal] = b.minimum if value < b.minimum else b.maximum if value > b.maximum else value
+        data[self.counter_signal] = counter % COUNTER_MODULO
+        payload = bytearray(self.message.encode(data, scaling=True, padding=False, strict=False))
+        payload[0] = compute_profile2_crc(bytes(payload), self.data_id)
+        return bytes(payload)
+
+    def crc_ok(self, payload: bytes) -> bool:
+        return len(payload) == self.length and payload[0] == compute_profile2_crc(payload, self.data_id)
+
+    @staticmethod
+    def counter(payload: bytes) -> int:
+        return payload[1] & 0x0F
+
+    def decode_into(self, payload: bytes, target) -> None:
+        """Write the frame's signals into the fields of `target` (decoded once, in SI units)."""
+        values = self.message.decode(payload, decode_choices=False, scaling=True)
+        for b in self.bindings:
+            value = values[b.signal] * b.to_si
+            setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
+
+    def apply_safe_values(self, target) -> None:
+        for b in self.bindings:
+            setattr(target, b.field, b.safe_value if b.kind is float else b.kind(round(b.safe_value)))
+
+
+def _attribute(message, name: str):
+    attr = message.dbc.attributes.get(name) if message.dbc else None
+    if attr is None:
+        return None
+    value = attr.value
+    if attr.definition.type_name == "ENUM" and isinstance(value, int):
+        return attr.definition.choices[value]
+    return value
+
+
+class BusContract:
+    """The loaded DBC: codecs of the HCU's command frames and of the status frames it receives."""
+
+    def __init__(self, path: Path | str | None = None):
+        path = Path(path) if path is not None else default_dbc()
+        self.path = path
+        try:
+            self.db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+        except FileNotFoundError:
+            raise ContractError(f"{path}: no such DBC file") from None
+        except Exception as exc:  # cantools raises several types for malformed files
+            first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ContractError(f"{path}: not a valid DBC: {first_line}") from None
+        self.commands: list[MessageCodec] = []
+        self.status: list[MessageCodec] = []
+        status_fields = {f.name: f for f in fields(VehicleStatus)}
+        command_fields = {f.name: f for f in fields(HcuCommands)}
+        seen: dict[str, str] = {}
+        for message in self.db.messages:
+            is_command = message.senders == ["HCU"]
+            codec = self._bind(message, command_fields if is_command else status_fields,
+                               "HcuCommands" if is_command else "VehicleStatus", seen)
+            (self.commands if is_command else self.status).append(codec)
+        missing = (set(status_fields) | set(command_fields)) - set(seen)
+        if missing:
+            raise ContractError(f"{path}: no signal carries {', '.join(sorted(missing))}")
+        self.by_id = {c.frame_id: c for c in self.commands + self.status}
+        self.by_name = {c.name: c for c in self.commands + self.status}
+
+    def _bind(self, message, field_types: dict, owner: str, seen: dict) -> MessageCodec:
+        where = f"{self.path}: message {message.name}"
+        if len(message.senders) != 1:
+            raise ContractError(f"{where}: needs exactly one sender, has {message.senders or 'none'}")
+        if not message.cycle_time:
+            raise ContractError(f"{where}: no GenMsgCycleTime")
+        if _attribute(message, "E2EDataID") is None:
+            raise ContractError(f"{where}: no E2EDataID attribute")
+        by_name = {s.name: s for s in message.signals}
+        crc, counter = by_name.get(f"{message.name}_CRC"), by_name.get(f"{message.name}_Counter")
+        if crc is None or crc.start != 0 or crc.length != 8:
+            raise ContractError(f"{where}: needs {message.name}_CRC at bit 0, 8 bits (E2E profile 2 layout)")
+        if counter is None or counter.start != 8 or counter.length != 4:
+            raise ContractError(f"{where}: needs {message.name}_Counter at bit 8, 4 bits (E2E profile 2 layout)")
+        bindings = []
+        for s in message.signals:
+            if s in (crc, counter):
+                continue
+            name = _snake(s.name)
+            if name not in field_types:
+                raise ContractError(f"{where}: signal {s.name} matches no {owner} field ({name})")
+            if name in seen:
+                raise ContractError(f"{where}: signal {s.name} also carried by {seen[name]}")
+            unit = s.unit or ""
+            if unit not in UNIT_TO_SI:
+                raise ContractError(f"{where}: signal {s.name} has unit '{s.unit}' (known: {', '.join(u for u in UNIT_TO_SI if u)})")
+            if s.minimum is None or s.maximum is None:
+                raise ContractError(f"{where}: signal {s.name} has no range")
+            seen[name] = message.name
+            to_si = UNIT_TO_SI[unit]
+            raw_start = s.raw_initial if s.raw_initial is not None else 0
+            safe = (raw_start * s.conversion.scale + s.conversion.offset) * to_si
+            bindings.append(SignalBinding(s.name, name, to_si,
+                                          s.minimum, s.maximum, FIELD_KINDS[str(field_types[name].type)], safe))
+        return MessageCodec(message, bindings)
+
+    def status_defaults(self) -> VehicleStatus:
+        status = VehicleStatus()
+        for codec in self.status:
+            codec.apply_safe_values(status)
+        return status
+
+    def command_defaults(self) -> HcuCommands:
+        cmd = HcuCommands()
+        for codec in self.commands:
+            codec.apply_safe_values(cmd)
+        return cmd

@@ -1,0 +1,107 @@
+"""Traces: every frame on the bus, written with python-can's writers, read back with its readers.
+
+`TraceWriter` writes the candump `-L` log format for `.log` (python-can picks ASC for `.asc`, BLF
+for `.blf`, ...); it flushes at least every `flush_every_s` of wall time and on `close()`, so a
+run stopped by Ctrl-C or SIGTERM leaves a complete file, and one killed outright leaves at most
+the last fraction of a second unwritten, never a corrupt complete line.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import can
+import numpy as np
+
+from isg_hil.bus.codec import BusContract
+
+
+class TraceError(ValueError):
+    """A trace that cannot be written or read (one-line message)."""
+
+
+class TraceWriter:
+    def __init__(self, path: Path, channel: str = "can0", flush_every_s: float = 0.1):
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.path.suffix == ".log":
+                self.writer = can.CanutilsLogWriter(self.path, channel=channel)
+            else:
+                self.writer = can.Logger(self.path)
+        except (OSError, ValueError) as exc:
+            raise TraceError(f"cannot write trace {self.path}: {getattr(exc, 'strerror', None) or exc}") from None
+        self.flush_every = flush_every_s
+        self.next_flush = time.monotonic() + flush_every_s
+        self.frames = 0
+
+    def write(self, msg: can.Message) -> None:
+        self.writer.on_message_received(msg)
+        self.frames += 1
+
+    def maybe_flush(self) -> None:
+        now = time.monotonic()
+        if now >= self.next_flush:
+            self.next_flush = now + self.flush_every
+            file = getattr(self.writer, "file", None)
+            if file is not None and not file.closed:
+                file.flush()
+
+    def close(self) -> None:
+        self.writer.stop()
+
+
+def read_trace(path: Path):
+    """Iterate the frames of a trace in any format python-can reads (by extension)."""
+    path = Path(path)
+    if not path.is_file():
+        raise TraceError(f"{path}: no such trace file")
+    try:
+        reader = can.LogReader(path)
+    except ValueError as exc:
+        raise TraceError(f"{path}: {exc}") from None
+    try:
+        yield from reader
+    except (ValueError, IndexError, KeyError) as exc:
+        raise TraceError(f"{path}: corrupt trace: {exc}") from None
+    finally:
+        reader.stop()
+
+
+def decode_frames(path: Path, contract: BusContract):
+    """(timestamp, message name, decoded signals) per frame; unknown IDs give name None."""
+    for msg in read_trace(path):
+        codec = contract.by_id.get(msg.arbitration_id)
+        if codec is None:
+            yield msg.timestamp, None, {"id": f"0x{msg.arbitration_id:03X}", "data": msg.data.hex()}
+            continue
+        try:
+            yield msg.timestamp, codec.name, codec.message.decode(bytes(msg.data), decode_choices=True)
+        except Exception as exc:  # cantools raises DecodeError or struct errors for a short frame
+            yield msg.timestamp, codec.name, {"error": f"undecodable ({len(msg.data)} bytes): {exc}"}
+
+
+def trace_stats(path: Path, contract: BusContract) -> dict:
+    """Per message: frame count, median and p99 period (s), the DBC cycle time, CRC errors."""
+    stamps: dict[str, list[float]] = defaultdict(list)
+    crc_errors: dict[str, int] = defaultdict(int)
+    for msg in read_trace(path):
+        codec = contract.by_id.get(msg.arbitration_id)
+        name = codec.name if codec else f"0x{msg.arbitration_id:03X}"
+        stamps[name].append(msg.timestamp)
+        if codec is not None and not codec.crc_ok(bytes(msg.data)):
+            crc_errors[name] += 1
+    out = {}
+    for name, ts in stamps.items():
+        periods = np.diff(np.sort(np.array(ts)))
+        codec = contract.by_name.get(name)
+        out[name] = {
+            "frames": len(ts),
+            "period_s_median": float(np.median(periods)) if periods.size else None,
+            "period_s_p99": float(np.percentile(periods, 99)) if periods.size else None,
+            "cycle_time_s": codec.cycle_s if codec else None,
+            "crc_errors": crc_errors[name],
+        }
+    return out

@@ -1,0 +1,100 @@
+"""A drift-free periodic clock for one loop thread.
+
+The n-th step is due at `t0 + n * period` on `time.perf_counter` (monotonic), so sleep errors never
+accumulate. Waiting sleeps until `spin_s` before the deadline, then spins: `time.sleep` alone wakes
+a few hundred microseconds late on Linux, the spin takes that error away at the cost of a little CPU
+(at most a quarter of the period: at a high time scale the HCU and the bus need the cores more
+than the plant needs a sharp start).
+A late step is not skipped (simulated time stays exact); later steps run back to back until the
+loop has caught up. The lateness of each step's start is recorded for the jitter statistics; a step
+that starts a whole period or more late is a deadline miss.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+
+SPIN_SHARE = 0.25     # never spin more than this share of the period: the CPU is shared with the peers
+
+
+@dataclass
+class LoopStats:
+    steps: int
+    deadline_misses: int
+    jitter_us_p50: float
+    jitter_us_p99: float
+    jitter_us_max: float
+    realtime_features: list
+
+    def as_dict(self) -> dict:
+        return {"steps": self.steps, "deadline_misses": self.deadline_misses,
+                "jitter_us_p50": round(self.jitter_us_p50, 1), "jitter_us_p99": round(self.jitter_us_p99, 1),
+                "jitter_us_max": round(self.jitter_us_max, 1), "realtime": self.realtime_features}
+
+
+def try_realtime_priority() -> list[str]:
+    """Ask for SCHED_FIFO when permitted; returns what is in effect (for the summary)."""
+    features = ["absolute deadlines", "sleep then spin"]
+    if os.environ.get("ISG_HIL_SCHED_FIFO") == "1" and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+            features.append("SCHED_FIFO 10")
+        except (PermissionError, OSError):
+            features.append("SCHED_FIFO refused")
+    return features
+
+
+class DeadlineClock:
+    def __init__(self, period_s: float, spin_s: float = 200e-6, capacity: int = 1 << 16):
+        if period_s <= 0:
+            raise ValueError("period must be > 0")
+        self.period = period_s
+        self.spin = min(spin_s, SPIN_SHARE * period_s)
+        self.t0 = 0.0
+        self.n = 0
+        self._lateness = np.empty(capacity)
+        self._count = 0
+        self.misses = 0
+        self.features = ["absolute deadlines", "sleep then spin"]
+
+    def start(self) -> None:
+        self.t0 = time.perf_counter()
+        self.n = 0
+
+    def due(self, n: int | None = None) -> float:
+        return self.t0 + (self.n if n is None else n) * self.period
+
+    def wait_next(self) -> float:
+        """Block until the next step is due; returns its lateness in seconds."""
+        due = self.t0 + self.n * self.period
+        now = time.perf_counter()
+        if now < due - self.spin:
+            time.sleep(due - self.spin - now)
+        while True:
+            now = time.perf_counter()
+            if now >= due:
+                break
+        late = now - due
+        self._record(late)
+        self.n += 1
+        return late
+
+    def _record(self, late: float) -> None:
+        if late >= self.period:
+            self.misses += 1
+        if self._count == len(self._lateness):
+            self._lateness = np.concatenate([self._lateness, np.empty(len(self._lateness))])
+        self._lateness[self._count] = late
+        self._count += 1
+
+    def stats(self) -> LoopStats:
+        late = self._lateness[:self._count] * 1e6
+        if late.size == 0:
+            return LoopStats(0, 0, 0.0, 0.0, 0.0, self.features)
+        p50, p99 = np.percentile(late, [50, 99])
+        return LoopStats(int(late.size), self.misses, float(p50), float(p99), float(late.max()), self.features)

@@ -1,0 +1,193 @@
+"""The bus commands of `isg-hil`: `plant`, `hcu`, `run` and `trace decode|stats`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from contextlib import ExitStack
+from pathlib import Path
+
+from isg_hil import config, metrics, sim
+from isg_hil.bus.codec import BusContract
+from isg_hil.bus.embedded import DEFAULT_PORT
+from isg_hil.bus.selection import describe, open_bus
+from isg_hil.bus.trace import TraceWriter, decode_frames, trace_stats
+from isg_hil.cycles import load_cycle
+from isg_hil.shell.common import BenchError, StopFlag
+from isg_hil.shell.hcu import HcuNode
+from isg_hil.shell.plant import BenchOptions, PlantBench
+from isg_hil.shell.run import HcuProcess, bring_up_bus, hcu_command, join_bus, our_hcu_command
+
+
+def add_bus_options(p: argparse.ArgumentParser, time_scale_type) -> None:
+    p.add_argument("--interface", default=None,
+                   help="python-can interface (default: python-can's config, else socketcan on vcan0 if it "
+                        "exists, else the embedded bus; 'embedded' forces it)")
+    p.add_argument("--channel", default=None, help="python-can channel (e.g. vcan0)")
+    p.add_argument("--dbc", type=Path, default=None, help="bus contract (default dbc/isg_hybrid.dbc)")
+    p.add_argument("--time-scale", type=time_scale_type, default=1.0, metavar="K",
+                   help="run K times faster than wall time (default 1)")
+
+
+def add_bench_options(p: argparse.ArgumentParser, seconds_type) -> None:
+    p.add_argument("--trace", type=Path, default=None, help="candump -L trace of every frame (default OUT/trace.log)")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<timestamp>)")
+    p.add_argument("--hcu-wait", type=seconds_type, default=30.0, metavar="S",
+                   help="wall seconds to wait for the HCU's first frames (default 30)")
+    p.add_argument("--no-ui", action="store_true", help="no live view; one line per phase on stderr")
+
+
+def _run_options(args) -> sim.RunOptions:
+    return sim.RunOptions(driver=args.driver, regen=args.regen, variant=args.variant, dt=args.dt, soc_initial=args.soc)
+
+
+
+
+def _say(args, text: str) -> None:
+    print(f"isg-hil: {text}", file=sys.stderr, flush=True)
+
+
+def _finish(args, bench: PlantBench, result: sim.RunResult, out: Path, extra: dict) -> None:
+    from isg_hil.cli import print_summary, write_run
+
+    cal = bench.cal
+    summary = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, args.cycle, args.repeat)
+    summary["segment_s"] = [args.t_from or 0.0, args.t_to if args.t_to is not None else None]
+    summary["completed"] = result.v.size == len(bench.cycle.speed_m_s)
+    summary["bus"] = {**bench.bus_summary(), **extra}
+    write_run(out, summary, result.timeseries)
+    if args.no_ui:
+        print(out)
+    else:
+        print_summary(out, summary)
+
+
+def _plant_session(args, stack: ExitStack, embedded_port: int):
+    """Check every input, then bring up the bus and the trace; all are closed by `stack`."""
+    contract = BusContract(args.dbc)
+    cal = config.load_calibration(args.ecus)
+    opts = _run_options(args)
+    cycle = load_cycle(args.cycle, opts.cycle_s, args.repeat, args.t_from, args.t_to)
+    out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BenchError(f"cannot create run directory {out}: {exc.strerror}") from None
+    stop = StopFlag().install()
+    handle = bring_up_bus(stack, args.interface, args.channel, embedded_port)
+    bus = open_bus(handle.config)
+    stack.callback(bus.shutdown)
+    is_socketcan = handle.config["interface"] == "socketcan"
+    trace = TraceWriter(args.trace or out / "trace.log", channel=str(handle.config["channel"]) if is_socketcan else "can0")
+    stack.callback(trace.close)
+    bench = PlantBench(bus, handle.config, contract, cal, cycle, opts,
+                       BenchOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait), trace, stop)
+    return bench, handle, out, stop
+
+
+def cmd_plant(args) -> int:
+    """The plant process alone; an HCU joins the same bus by itself."""
+    with ExitStack() as stack:
+        bench, handle, out, stop = _plant_session(args, stack, DEFAULT_PORT)
+        _say(args, f"plant on {describe(handle.config)}, waiting for an HCU (isg-hil hcu)")
+        result = bench.run()
+        _finish(args, bench, result, out, {})
+    return 130 if stop else 0
+
+
+def cmd_run(args) -> int:
+    """Plant here, the HCU as a child process, on one bus."""
+    with ExitStack() as stack:
+        bench, handle, out, stop = _plant_session(args, stack, 0)
+        command = hcu_command(args.hcu_cmd, our_hcu_command(args.variant, args.regen, args.time_scale,
+                                                            args.dbc, args.ecus))
+        env = {**handle.environment, "ISG_HIL_TIME_SCALE": repr(args.time_scale)}
+        hcu = HcuProcess(command, env, out / "hcu.log")
+        stack.callback(hcu.stop)
+        bench.hcu_pid = hcu.pid
+        bench.watch = hcu.died
+        _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
+        result = bench.run()
+        exit_code = hcu.stop()
+        _finish(args, bench, result, out, {"hcu_command": command, "hcu_exit_code": exit_code})
+    return 130 if stop else 0
+
+
+def cmd_hcu(args) -> int:
+    """Our HCU strategy as its own process."""
+    cal = config.load_calibration(args.ecus)
+    contract = BusContract(args.dbc)
+    opts = sim.RunOptions(regen=args.regen, variant=args.variant)
+    strategy = sim.build_hcu(cal, opts)
+    bus, bus_config = join_bus(args.interface, args.channel)
+    stop = StopFlag().install()
+    node = HcuNode(bus, contract, strategy, opts.cycle_s, args.time_scale, stop=stop)
+    print(f"hcu: on {describe(bus_config)}, variant {args.variant}, regen {strategy.regen_mode}, "
+          f"time scale {args.time_scale:g}", file=sys.stderr, flush=True)
+    try:
+        node.run()
+    finally:
+        bus.shutdown()
+        print(node.report(), file=sys.stderr, flush=True)
+    return 0
+
+
+def cmd_trace(args) -> int:
+    contract = BusContract(args.dbc)
+    if args.trace_command == "decode":
+        for t, name, signals in decode_frames(args.file, contract):
+            text = " ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in signals.items())
+            print(f"{t:.6f} {name or 'unknown'} {text}")
+        return 0
+    stats = trace_stats(args.file, contract)
+    if args.json:
+        print(json.dumps(stats, indent=2))
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=str(args.file))
+    for col in ("message", "frames", "period median ms", "period p99 ms", "DBC cycle ms", "CRC errors"):
+        table.add_column(col, justify="left" if col == "message" else "right")
+    ms = lambda x: "-" if x is None else f"{x * 1000:.3f}"
+    for name, s in sorted(stats.items()):
+        table.add_row(name, str(s["frames"]), ms(s["period_s_median"]), ms(s["period_s_p99"]),
+                      ms(s["cycle_time_s"]), str(s["crc_errors"]))
+    Console().print(table)
+    return 0
+
+
+def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
+    """Register the bus commands; returns {name: handler}."""
+    p = sub.add_parser("plant", help="the plant process on a bus (waits for an HCU)")
+    add_run_options(p)
+    add_bus_options(p, positive_float)
+    add_bench_options(p, seconds)
+
+    p = sub.add_parser("run", help="plant and HCU as two processes on one bus (embedded bus without vcan0)")
+    add_run_options(p)
+    add_bus_options(p, positive_float)
+    add_bench_options(p, seconds)
+    p.add_argument("--hcu-cmd", default=None, metavar="COMMAND",
+                   help="run this HCU instead of ours; it gets CAN_INTERFACE, CAN_CHANNEL and ISG_HIL_TIME_SCALE")
+
+    p = sub.add_parser("hcu", help="our HCU strategy as its own process on a bus")
+    add_bus_options(p, positive_float)
+    from isg_hil.hcu import REGEN_MODES, VARIANTS
+
+    p.add_argument("--regen", default="reg3", choices=REGEN_MODES)
+    p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS))
+    p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
+
+    p = sub.add_parser("trace", help="decode a trace or print its message statistics")
+    tsub = p.add_subparsers(dest="trace_command", required=True)
+    for name, text in (("decode", "print the decoded signals of every frame"),
+                       ("stats", "per-message counts and periods")):
+        q = tsub.add_parser(name, help=text)
+        q.add_argument("file", type=Path)
+        q.add_argument("--dbc", type=Path, default=None)
+        if name == "stats":
+            q.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    return {"plant": cmd_plant, "run": cmd_run, "hcu": cmd_hcu, "trace": cmd_trace}

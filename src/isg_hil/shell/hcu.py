@@ -1,0 +1,92 @@
+"""The HCU process: our HCU strategy behind a `can.Bus`, knowing the car only through frames.
+
+Every HCU cycle (10 ms of simulated time, 10 ms / K of wall time): drain the bus, check each
+status frame (CRC, alive counter) and decode the fresh ones into `VehicleStatus`; supervise each
+status message (3 cycles without a fresh frame: timed out); run the strategy; encode the four
+command messages with their counters and CRCs and send them.
+
+It sends nothing until it has seen every status message once (a real HCU waits for its peers
+before it commands them). Its reaction to a silent or corrupt peer: with an MCU or BMS status
+message timed out, it plans without the ISG (both ISG limits taken as zero, ISG commanded off),
+since it no longer knows what the machine and the battery allow; the other signals keep their last
+valid value, and the plant-side ECUs supervise the HCU in turn.
+"""
+
+from __future__ import annotations
+
+import can
+
+from isg_hil.bus.codec import BusContract
+from isg_hil.bus.supervision import MessageSupervisor
+from isg_hil.hcu import HcuStrategy
+from isg_hil.realtime import DeadlineClock
+from isg_hil.shell.common import BenchError, StopFlag, frame
+from isg_hil.signals import IsgMode
+
+ISG_NEEDS = ("MCU", "BMS")     # senders without whose status the ISG is switched off
+
+
+class HcuNode:
+    def __init__(self, bus: can.BusABC, contract: BusContract, strategy: HcuStrategy, cycle_s: float,
+                 time_scale: float = 1.0, timeout_cycles: int = 3, stop: StopFlag | None = None):
+        self.bus, self.contract, self.strategy = bus, contract, strategy
+        self.cycle_s, self.time_scale = cycle_s, time_scale
+        self.stop = stop if stop is not None else StopFlag()
+        self.status = contract.status_defaults()
+        self.status_by_id = {c.frame_id: c for c in contract.status}
+        self.supervisors = {c.frame_id: MessageSupervisor(c, timeout_cycles) for c in contract.status}
+        self.counters = {c.frame_id: 0 for c in contract.commands}
+        self.cycles = 0
+        self.sent = 0
+        self.isg_inhibited_cycles = 0
+
+    def receive(self) -> None:
+        while True:
+            msg = self.bus.recv(0.0)
+            if msg is None:
+                return
+            codec = self.status_by_id.get(msg.arbitration_id)
+            if codec is None or msg.is_error_frame or msg.is_remote_frame:
+                continue
+            payload = bytes(msg.data)
+            if self.supervisors[msg.arbitration_id].frame(payload):
+                codec.decode_into(payload, self.status)
+
+    def step(self) -> bool:
+        """One HCU cycle; False while it is still waiting for its peers."""
+        self.receive()
+        valid = {fid: sup.tick(self.cycle_s) for fid, sup in self.supervisors.items()}
+        if not all(sup.ever_valid for sup in self.supervisors.values()):
+            return False
+        isg_lost = any(not valid[fid] for fid, c in self.status_by_id.items() if c.sender in ISG_NEEDS)
+        if isg_lost:                      # plan without the ISG: the engine takes the whole demand
+            self.status.isg_motor_limit = self.status.isg_generator_limit = 0.0
+            self.isg_inhibited_cycles += 1
+        cmd = self.strategy.step(self.status)
+        if isg_lost:
+            cmd.isg_mode, cmd.isg_torque_request = IsgMode.OFF, 0.0
+        for codec in self.contract.commands:
+            msg = frame(codec.frame_id, codec.encode(cmd, self.counters[codec.frame_id]))
+            self.counters[codec.frame_id] += 1
+            try:
+                self.bus.send(msg)
+            except can.CanError as exc:
+                raise BenchError(f"cannot send {codec.name} on {self.bus.channel_info}: {exc}") from None
+            self.sent += 1
+        self.cycles += 1
+        return True
+
+    def run(self, max_cycles: int | None = None) -> None:
+        clock = DeadlineClock(self.cycle_s / self.time_scale)
+        clock.start()
+        n = 0
+        while not self.stop and (max_cycles is None or n < max_cycles):
+            clock.wait_next()
+            self.step()
+            n += 1
+
+    def report(self) -> str:
+        e2e = sum(s.e2e_errors for s in self.supervisors.values())
+        timeouts = sum(s.timeouts for s in self.supervisors.values())
+        return (f"hcu: {self.cycles} cycles, {self.sent} frames sent, {e2e} E2E errors, "
+                f"{timeouts} peer timeouts, ISG inhibited {self.isg_inhibited_cycles} cycles")

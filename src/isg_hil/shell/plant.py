@@ -1,0 +1,212 @@
+"""The plant process: plant, EMS/MCU/TCU/BMS, chassis nodes, driver and drive cycle on a bus.
+
+One loop thread does everything, on a drift-free clock (`DeadlineClock`): the n-th plant step is
+due at t0 + n·dt/K in wall time (K = time scale). Every plant step it drains the bus and checks
+each HCU frame (CRC, alive counter); every controller cycle it
+
+1. supervises the four HCU command messages (3 cycles without a fresh frame: timed out) and, for
+   an ECU whose command message is timed out, substitutes the DBC start values (the safe state:
+   no ISG torque, engine torque request dropped to idle control, clutch opened; the BMS holds its
+   contactor state, see the DBC comments);
+2. runs the driver on the drive cycle and fills the status frames' fields (`sim.read_status`);
+3. lets the plant-side ECUs turn the latest commands into actuator inputs (`sim.apply_commands`);
+
+and every plant step it sends the status messages due in that step (each message has its own
+offset in the cycle, at its DBC cycle time, with its counter and CRC) and integrates the plant. The pure core is the one the offline loop uses; only the HCU is
+on the other side of the bus.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import can
+
+from isg_hil import config, sim
+from isg_hil.bus.codec import BusContract
+from isg_hil.bus.supervision import MessageSupervisor
+from isg_hil.bus.trace import TraceWriter
+from isg_hil.cycles import DriveCycle
+from isg_hil.driver.base import DriverOutput, PedalLag, Perception
+from isg_hil.plant import Actuators
+from isg_hil.realtime import DeadlineClock
+from isg_hil.realtime.loop import try_realtime_priority
+from isg_hil.shell.common import BenchError, MessageBook, StopFlag, frame
+from isg_hil.signals import VehicleStatus
+
+
+@dataclass
+class BenchOptions:
+    time_scale: float = 1.0
+    hcu_wait_s: float = 30.0          # wall seconds to wait for the HCU's first valid frames
+    timeout_cycles: int = 3           # command supervision: cycles without a fresh frame
+    spin_s: float = 200e-6            # the clock spins this long before each deadline
+
+
+class PlantBench:
+    def __init__(self, bus: can.BusABC, bus_config: dict, contract: BusContract, cal: config.Calibration,
+                 cycle: DriveCycle, opts: sim.RunOptions, bench: BenchOptions,
+                 trace: TraceWriter | None = None, stop: StopFlag | None = None):
+        sim.check_cycle_sampling(cycle, opts)
+        self.bus, self.bus_config, self.contract, self.cal = bus, bus_config, contract, cal
+        self.cycle, self.opts, self.bench = cycle, opts, bench
+        self.trace = trace
+        self.stop = stop if stop is not None else StopFlag()
+        self.car = sim.build_car(cal, opts)
+        self.driver = sim.build_driver(opts.driver, cycle, cal, self.car.knowledge, opts.cycle_s)
+        self.brake_switch_above = cal.hcu.pedal.brake_switch_above
+        self.status = VehicleStatus()
+        self.act = Actuators()
+        self.cmd_safe = contract.command_defaults()
+        self.cmd_rx = contract.command_defaults()      # the latest valid value of each command
+        self.cmd = contract.command_defaults()         # what the ECUs apply this cycle
+        self.commands = contract.commands
+        self.command_by_id = {c.frame_id: c for c in contract.commands}
+        self.supervisors = [MessageSupervisor(c, bench.timeout_cycles) for c in contract.commands]
+        self.supervisor_by_id = {c.frame_id: s for c, s in zip(contract.commands, self.supervisors)}
+        self.status_codecs = contract.status
+        self.status_every = []
+        for codec in self.status_codecs:
+            ratio = codec.cycle_s / opts.cycle_s
+            if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+                raise BenchError(f"{codec.name}: cycle time {codec.cycle_s * 1000:g} ms is not a multiple "
+                                 f"of the ECU cycle {opts.cycle_s * 1000:g} ms")
+            self.status_every.append(int(round(ratio)))
+        # each message has its own offset inside the cycle, as on a real bus, so the frames of one
+        # cycle do not all leave in the same plant step
+        steps = self.car.steps_per_cycle
+        self.status_offset = [i % steps for i in range(len(self.status_codecs))]
+        self.counters = [0] * len(self.status_codecs)
+        self.book = MessageBook([c.name for c in contract.commands + contract.status])
+        self.safe_state_s = 0.0
+        self.in_safe_state = False
+        self.cycles_done = 0
+        self.clock: DeadlineClock | None = None
+        self.hcu_pid: int | None = None
+        self.t = 0.0                                   # simulated time of the current step
+        self.watch = None                              # () -> reason the HCU cannot answer, or None
+
+    # --- frames --------------------------------------------------------------------------------
+    def receive(self) -> None:
+        bus, trace, book, t = self.bus, self.trace, self.book, self.t
+        while True:
+            msg = bus.recv(0.0)
+            if msg is None:
+                return
+            if trace is not None:
+                trace.write(msg)
+            codec = self.command_by_id.get(msg.arbitration_id)
+            if codec is None or msg.is_error_frame or msg.is_remote_frame:
+                book.unknown_frames += 1
+                continue
+            book.on_received(codec.name, t)
+            book.on_latency(time.time() - msg.timestamp)
+            payload = bytes(msg.data)
+            if self.supervisor_by_id[msg.arbitration_id].frame(payload):
+                codec.decode_into(payload, self.cmd_rx)
+
+    def send_status(self, k: int, j: int | None = None) -> None:
+        """Send the status messages due in cycle `k`; with `j`, only those whose offset is step `j`."""
+        for i, codec in enumerate(self.status_codecs):
+            if k % self.status_every[i] or (j is not None and self.status_offset[i] != j):
+                continue
+            msg = frame(codec.frame_id, codec.encode(self.status, self.counters[i]))
+            self.counters[i] += 1
+            try:
+                self.bus.send(msg)
+            except can.CanError as exc:
+                raise BenchError(f"cannot send {codec.name} on {self.bus.channel_info}: {exc}") from None
+            if self.trace is not None:
+                self.trace.write(msg)
+            self.book.on_sent(codec.name, self.t)
+
+    def supervise_commands(self) -> bool:
+        """Pick, per command message, the received or the safe values; True if all are valid."""
+        all_valid = True
+        for codec, supervisor in zip(self.commands, self.supervisors):
+            valid = supervisor.tick(self.opts.cycle_s)
+            all_valid &= valid
+            source = self.cmd_rx if valid or codec.hold_last_on_timeout else self.cmd_safe
+            for b in codec.bindings:
+                setattr(self.cmd, b.field, getattr(source, b.field))
+        return all_valid
+
+    # --- the run -------------------------------------------------------------------------------
+    def wait_for_hcu(self) -> None:
+        """Send status frames with the plant held until every HCU command message is valid."""
+        clock = DeadlineClock(self.opts.cycle_s / self.bench.time_scale, self.bench.spin_s)
+        clock.start()
+        deadline = time.monotonic() + self.bench.hcu_wait_s
+        idle_driver = DriverOutput()
+        k = 0
+        while not self.stop:
+            clock.wait_next()
+            self.receive()
+            if self.supervise_commands():
+                return
+            sim.read_status(self.car, idle_driver, self.status, self.brake_switch_above)
+            self.send_status(k)
+            if self.trace is not None:
+                self.trace.maybe_flush()
+            k += 1
+            reason = self.watch() if self.watch is not None else None
+            if reason:
+                raise BenchError(reason)
+            if time.monotonic() > deadline:
+                missing = [c.name for c, s in zip(self.commands, self.supervisors) if s.timed_out]
+                raise BenchError(f"no valid HCU frames on {self.bus.channel_info} after "
+                                 f"{self.bench.hcu_wait_s:g} s (missing: {', '.join(missing)}); is an HCU running?")
+
+    def run(self) -> sim.RunResult:
+        opts, car, cal = self.opts, self.car, self.cal
+        s, plant, act = car.state, car.plant, self.act
+        steps, dt = car.steps_per_cycle, opts.dt
+        rec = sim.Recorder(self.cycle, opts)
+        lag = PedalLag(cal.driver.common.pedal_lag_s, opts.cycle_s)
+        perceive = Perception(cal.driver.common.reaction_delay_s, opts.cycle_s)
+        n = len(self.cycle.speed_m_s)
+        self.clock = clock = DeadlineClock(dt / self.bench.time_scale, self.bench.spin_s, capacity=n * steps)
+        clock.features = try_realtime_priority()
+        self.wait_for_hcu()
+        started = time.perf_counter()
+        clock.start()
+        for k in range(n):
+            if self.stop:
+                break
+            for j in range(steps):
+                clock.wait_next()
+                self.t = (k * steps + j) * dt
+                self.receive()
+                if j == 0:
+                    self.in_safe_state = not self.supervise_commands()
+                    if self.in_safe_state:
+                        self.safe_state_s += opts.cycle_s
+                    drv = lag(self.driver.step(k, perceive(s.v)))
+                    sim.read_status(car, drv, self.status, self.brake_switch_above)
+                    sim.apply_commands(car, self.cmd, drv, act)
+                    rec.record(k, car, drv, act)
+                    self.cycles_done = k + 1
+                    if self.trace is not None:
+                        self.trace.maybe_flush()
+                self.send_status(k, j)
+                if k < n - 1:
+                    plant.advance(s, act, 1)
+        return rec.result(car, time.perf_counter() - started)
+
+    def bus_summary(self) -> dict:
+        stats = self.clock.stats().as_dict() if self.clock is not None else {}
+        sup = self.supervisors
+        return {
+            "interface": self.bus_config.get("interface"), "channel": self.bus_config.get("channel"),
+            "time_scale": self.bench.time_scale, "hcu_pid": self.hcu_pid,
+            "messages": self.book.summary(),
+            "e2e_errors": sum(x.e2e_errors for x in sup),
+            "e2e": {x.codec.name: {"crc": x.crc_errors, "counter": x.counter_errors, "length": x.length_errors,
+                                   "lost_frames": x.lost_frames, "timeouts": x.timeouts} for x in sup},
+            "timeouts": sum(x.timeouts for x in sup),
+            "safe_state_s": round(self.safe_state_s, 3),
+            "unknown_frames": self.book.unknown_frames,
+            "receive_latency_us": self.book.latency_summary(),
+            "loop": stats,
+        }

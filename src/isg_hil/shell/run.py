@@ -1,0 +1,119 @@
+"""Start what a bench run needs (the bus, the HCU process), run the plant, stop everything.
+
+`isg-hil run` is the plant process and the parent of the HCU process: ours by default
+(`python -m isg_hil.cli hcu ...`), or any command given by `--hcu-cmd`, which finds the bus in
+python-can's own environment variables (`CAN_INTERFACE`, `CAN_CHANNEL`) and the time scale in
+`ISG_HIL_TIME_SCALE`. Without vcan0 the embedded bus is started first and stopped last.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import subprocess
+import sys
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+
+from isg_hil.bus.embedded import DEFAULT_PORT, EmbeddedBusError, start_embedded_bus
+from isg_hil.bus.selection import EMBEDDED, open_bus, select_bus
+from isg_hil.shell.common import BenchError
+
+
+@dataclass
+class BusHandle:
+    config: dict            # what `can.Bus(**config)` opens
+    environment: dict       # what a child process needs to join the same bus
+
+
+def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, embedded_port: int) -> BusHandle:
+    """Select the bus; start the embedded bus (stopped when `stack` closes) if that is the choice."""
+    config = select_bus(interface, channel)
+    if config["interface"] == EMBEDDED:
+        try:
+            embedded = stack.enter_context(start_embedded_bus(embedded_port))
+        except EmbeddedBusError as exc:
+            hint = " (is another plant running? pass --interface/--channel)" if embedded_port else ""
+            raise BenchError(f"{exc}{hint}") from None
+        return BusHandle(embedded.config, embedded.environment())
+    env = {"CAN_INTERFACE": config["interface"]}
+    if config.get("channel") is not None:
+        env["CAN_CHANNEL"] = str(config["channel"])
+    return BusHandle(config, env)
+
+
+def join_bus(interface: str | None, channel: str | None):
+    """The HCU side: the selected bus, or the embedded bus a plant already started."""
+    config = select_bus(interface, channel)
+    if config["interface"] == EMBEDDED:
+        config = {"interface": "remote", "channel": f"ws://127.0.0.1:{DEFAULT_PORT}/"}
+        try:
+            return open_bus(config), config
+        except Exception:
+            raise BenchError(f"no embedded bus on 127.0.0.1:{DEFAULT_PORT} and no vcan0: start `isg-hil plant` "
+                             "first, or pass --interface/--channel") from None
+    return open_bus(config), config
+
+
+class HcuProcess:
+    """The HCU under test as a child process, its stderr kept in a log file."""
+
+    def __init__(self, command: list[str], environment: dict, log_path: Path):
+        self.command = command
+        self.log_path = log_path
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        self.log = log_path.open("w")
+        try:
+            self.process = subprocess.Popen(command, env={**os.environ, **environment}, stdout=self.log,
+                                            stderr=subprocess.STDOUT, start_new_session=True)
+        except OSError as exc:
+            self.log.close()
+            raise BenchError(f"cannot start the HCU ({shlex.join(command)}): {exc.strerror}") from None
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def died(self) -> str | None:
+        """None while it runs; else a one-line reason with the last line it printed."""
+        code = self.process.poll()
+        if code is None:
+            return None
+        self.log.flush()
+        lines = self.log_path.read_text(errors="replace").strip().splitlines()
+        last = lines[-1] if lines else "no output"
+        return f"the HCU process exited with status {code} before the run ended: {last} (log: {self.log_path})"
+
+    def stop(self, grace_s: float = 5.0) -> int | None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self.log.close()
+        return self.process.returncode
+
+
+def our_hcu_command(variant: str, regen: str, time_scale: float, dbc: Path | None, ecus: Path | None) -> list[str]:
+    command = [sys.executable, "-m", "isg_hil.cli", "hcu", "--variant", variant, "--regen", regen,
+               "--time-scale", repr(time_scale)]
+    if dbc is not None:
+        command += ["--dbc", str(dbc)]
+    if ecus is not None:
+        command += ["--ecus", str(ecus)]
+    return command
+
+
+def hcu_command(hcu_cmd: str | None, default: list[str]) -> list[str]:
+    if hcu_cmd is None:
+        return default
+    try:
+        command = shlex.split(hcu_cmd)
+    except ValueError as exc:
+        raise BenchError(f"--hcu-cmd: {exc}") from None
+    if not command:
+        raise BenchError("--hcu-cmd is empty")
+    return command
