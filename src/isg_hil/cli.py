@@ -174,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("isg-hil: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:            # `isg-hil trace decode T.log | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -32,6 +32,11 @@ class EmbeddedBusError(RuntimeError):
     """The embedded bus server did not start (one-line message)."""
 
 
+def embedded_port() -> int:
+    """The port of the embedded bus that `isg-hil plant` and `isg-hil hcu` meet on by default."""
+    return int(os.environ.get("ISG_HIL_EMBEDDED_PORT", DEFAULT_PORT))
+
+
 def channel_url(port: int) -> str:
     return f"ws://{LOOPBACK}:{port}/"
 
@@ -115,7 +120,7 @@ def serve(port: int) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m isg_hil.bus.embedded", description=__doc__.splitlines()[0])
-    p.add_argument("--port", type=int, default=int(os.environ.get("ISG_HIL_EMBEDDED_PORT", DEFAULT_PORT)))
+    p.add_argument("--port", type=int, default=embedded_port())
     return serve(p.parse_args(argv).port)
 
 

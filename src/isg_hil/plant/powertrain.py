@@ -111,8 +111,9 @@ class Plant:
                     stuck = -cap <= T_clt <= cap
                     if not stuck:
                         T_clt = cap if T_clt > 0.0 else -cap
-            else:
-                T_clt, slip, stuck = 0.0, 0.0, False
+            else:                  # no torque through the clutch, but a gear in: the slip is still there
+                T_clt, stuck = 0.0, False
+                slip = w - r_v * v if r_v > 0.0 else 0.0
             # eq. 1
             w_new = w + (T_e - T_clt) * dt / J_e
             if w_new < 0.0:                                  # the crank does not turn backwards

@@ -3,7 +3,7 @@
 The n-th step is due at `t0 + n * period` on `time.perf_counter` (monotonic), so sleep errors never
 accumulate. Waiting sleeps until `spin_s` before the deadline, then spins: `time.sleep` alone wakes
 a few hundred microseconds late on Linux, the spin takes that error away at the cost of a little CPU
-(at most a quarter of the period: at a high time scale the HCU and the bus need the cores more
+(at most a tenth of the period: at a high time scale the HCU and the bus need the cores more
 than the plant needs a sharp start).
 A late step is not skipped (simulated time stays exact); later steps run back to back until the
 loop has caught up. The lateness of each step's start is recorded for the jitter statistics; a step
@@ -13,13 +13,15 @@ that starts a whole period or more late is a deadline miss.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 
-SPIN_SHARE = 0.25     # never spin more than this share of the period: the CPU is shared with the peers
+PR_SET_TIMERSLACK = 29
+SPIN_SHARE = 0.1      # never spin more than this share of the period: the CPU is shared with the peers
 
 
 @dataclass
@@ -37,9 +39,24 @@ class LoopStats:
                 "jitter_us_max": round(self.jitter_us_max, 1), "realtime": self.realtime_features}
 
 
+def reduce_timer_slack() -> bool:
+    """Linux lets a sleeping thread wake up to 50 us late by default (timer slack); ask for 1 us."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_TIMERSLACK, 1000, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
 def try_realtime_priority() -> list[str]:
-    """Ask for SCHED_FIFO when permitted; returns what is in effect (for the summary)."""
+    """Use what the OS permits: 1 us timer slack, and SCHED_FIFO when `ISG_HIL_SCHED_FIFO=1`.
+
+    Returns what is in effect, for the summary."""
     features = ["absolute deadlines", "sleep then spin"]
+    if sys.platform == "linux" and reduce_timer_slack():
+        features.append("timer slack 1 us")
     if os.environ.get("ISG_HIL_SCHED_FIFO") == "1" and hasattr(os, "sched_setscheduler"):
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))

@@ -9,14 +9,16 @@ import time
 from contextlib import ExitStack
 from pathlib import Path
 
+import can
+
 from isg_hil import config, metrics, sim
 from isg_hil.bus.codec import BusContract
-from isg_hil.bus.embedded import DEFAULT_PORT
+from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, decode_frames, trace_stats
 from isg_hil.cycles import load_cycle
 from isg_hil.shell.common import BenchError, StopFlag
-from isg_hil.shell.hcu import HcuNode
+from isg_hil.shell.hcu import BusLost, HcuNode
 from isg_hil.shell.plant import BenchOptions, PlantBench
 from isg_hil.shell.run import HcuProcess, bring_up_bus, hcu_command, join_bus, our_hcu_command
 
@@ -64,7 +66,7 @@ def _finish(args, bench: PlantBench, result: sim.RunResult, out: Path, extra: di
         print_summary(out, summary)
 
 
-def _plant_session(args, stack: ExitStack, embedded_port: int):
+def _plant_session(args, stack: ExitStack, port: int):
     """Check every input, then bring up the bus and the trace; all are closed by `stack`."""
     contract = BusContract(args.dbc)
     cal = config.load_calibration(args.ecus)
@@ -76,7 +78,7 @@ def _plant_session(args, stack: ExitStack, embedded_port: int):
     except OSError as exc:
         raise BenchError(f"cannot create run directory {out}: {exc.strerror}") from None
     stop = StopFlag().install()
-    handle = bring_up_bus(stack, args.interface, args.channel, embedded_port)
+    handle = bring_up_bus(stack, args.interface, args.channel, port)
     bus = open_bus(handle.config)
     stack.callback(bus.shutdown)
     is_socketcan = handle.config["interface"] == "socketcan"
@@ -90,7 +92,7 @@ def _plant_session(args, stack: ExitStack, embedded_port: int):
 def cmd_plant(args) -> int:
     """The plant process alone; an HCU joins the same bus by itself."""
     with ExitStack() as stack:
-        bench, handle, out, stop = _plant_session(args, stack, DEFAULT_PORT)
+        bench, handle, out, stop = _plant_session(args, stack, embedded_port())
         _say(args, f"plant on {describe(handle.config)}, waiting for an HCU (isg-hil hcu)")
         result = bench.run()
         _finish(args, bench, result, out, {})
@@ -126,12 +128,19 @@ def cmd_hcu(args) -> int:
     node = HcuNode(bus, contract, strategy, opts.cycle_s, args.time_scale, stop=stop)
     print(f"hcu: on {describe(bus_config)}, variant {args.variant}, regen {strategy.regen_mode}, "
           f"time scale {args.time_scale:g}", file=sys.stderr, flush=True)
+    code = 0
     try:
         node.run()
+    except BusLost as exc:
+        print(f"hcu: {exc}", file=sys.stderr)
+        code = 3
     finally:
-        bus.shutdown()
+        try:
+            bus.shutdown()
+        except Exception:  # the connection is already gone: finish python-can's own bookkeeping only
+            can.BusABC.shutdown(bus)
         print(node.report(), file=sys.stderr, flush=True)
-    return 0
+    return code
 
 
 def cmd_trace(args) -> int:

@@ -38,7 +38,7 @@ class StopFlag:
 
 
 def frame(frame_id: int, payload: bytes) -> can.Message:
-    return can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False, timestamp=time.time())
+    return can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False, is_rx=False, timestamp=time.time())
 
 
 class MessageBook:

@@ -20,10 +20,15 @@ from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.hcu import HcuStrategy
 from isg_hil.realtime import DeadlineClock
+from isg_hil.realtime.loop import try_realtime_priority
 from isg_hil.shell.common import BenchError, StopFlag, frame
 from isg_hil.signals import IsgMode
 
-ISG_NEEDS = ("MCU", "BMS")     # senders without whose status the ISG is switched off
+ISG_NEEDS = ("MCU", "BMS")
+
+
+class BusLost(BenchError):
+    """The bus closed under the HCU (e.g. the plant that owned the embedded bus has finished)."""     # senders without whose status the ISG is switched off
 
 
 class HcuNode:
@@ -42,7 +47,10 @@ class HcuNode:
 
     def receive(self) -> None:
         while True:
-            msg = self.bus.recv(0.0)
+            try:
+                msg = self.bus.recv(0.0)
+            except Exception as exc:  # each backend has its own way to say the bus is gone
+                raise BusLost(f"the bus {self.bus.channel_info} went away: {exc}") from None
             if msg is None:
                 return
             codec = self.status_by_id.get(msg.arbitration_id)
@@ -70,14 +78,15 @@ class HcuNode:
             self.counters[codec.frame_id] += 1
             try:
                 self.bus.send(msg)
-            except can.CanError as exc:
-                raise BenchError(f"cannot send {codec.name} on {self.bus.channel_info}: {exc}") from None
+            except (can.CanError, OSError) as exc:
+                raise BusLost(f"cannot send {codec.name} on {self.bus.channel_info}: {exc}") from None
             self.sent += 1
         self.cycles += 1
         return True
 
     def run(self, max_cycles: int | None = None) -> None:
         clock = DeadlineClock(self.cycle_s / self.time_scale)
+        clock.features = try_realtime_priority()
         clock.start()
         n = 0
         while not self.stop and (max_cycles is None or n < max_cycles):

@@ -16,7 +16,7 @@ from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
-from isg_hil.bus.embedded import DEFAULT_PORT, EmbeddedBusError, start_embedded_bus
+from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
 from isg_hil.bus.selection import EMBEDDED, open_bus, select_bus
 from isg_hil.shell.common import BenchError
 
@@ -27,14 +27,14 @@ class BusHandle:
     environment: dict       # what a child process needs to join the same bus
 
 
-def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, embedded_port: int) -> BusHandle:
+def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, port: int) -> BusHandle:
     """Select the bus; start the embedded bus (stopped when `stack` closes) if that is the choice."""
     config = select_bus(interface, channel)
     if config["interface"] == EMBEDDED:
         try:
-            embedded = stack.enter_context(start_embedded_bus(embedded_port))
+            embedded = stack.enter_context(start_embedded_bus(port))
         except EmbeddedBusError as exc:
-            hint = " (is another plant running? pass --interface/--channel)" if embedded_port else ""
+            hint = " (is another plant running? pass --interface/--channel)" if port else ""
             raise BenchError(f"{exc}{hint}") from None
         return BusHandle(embedded.config, embedded.environment())
     env = {"CAN_INTERFACE": config["interface"]}
@@ -47,11 +47,12 @@ def join_bus(interface: str | None, channel: str | None):
     """The HCU side: the selected bus, or the embedded bus a plant already started."""
     config = select_bus(interface, channel)
     if config["interface"] == EMBEDDED:
-        config = {"interface": "remote", "channel": f"ws://127.0.0.1:{DEFAULT_PORT}/"}
+        port = embedded_port()
+        config = {"interface": "remote", "channel": channel_url(port)}
         try:
             return open_bus(config), config
         except Exception:
-            raise BenchError(f"no embedded bus on 127.0.0.1:{DEFAULT_PORT} and no vcan0: start `isg-hil plant` "
+            raise BenchError(f"no embedded bus on 127.0.0.1:{port} and no vcan0: start `isg-hil plant` "
                              "first, or pass --interface/--channel") from None
     return open_bus(config), config
 

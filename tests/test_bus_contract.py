@@ -1,0 +1,113 @@
+"""The DBC as the bus contract: it loads cleanly, every field rides on a signal, E2E works."""
+
+import dataclasses
+import subprocess
+import sys
+import warnings
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from isg_hil.bus.codec import BusContract, ContractError, default_dbc
+from isg_hil.bus.supervision import MessageSupervisor
+from isg_hil.signals import HcuCommands, VehicleStatus
+
+CONTRACT = BusContract()
+
+
+def test_cantools_dump_loads_the_dbc_without_warnings():
+    done = subprocess.run([sys.executable, "-W", "error", "-m", "cantools", "dump", str(default_dbc())],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "warning" not in (done.stdout + done.stderr).lower()
+
+
+def test_every_message_has_cycle_time_send_type_and_start_values():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        db = BusContract().db
+    # signals without their own GenSigStartValue start at the attribute's default, 0
+    assert db.dbc.attribute_definitions["GenSigStartValue"].default_value == 0
+    for m in db.messages:
+        assert m.cycle_time and m.send_type == "Cyclic", m.name
+        assert m.dbc.attributes["E2EDataID"].value > 0, m.name
+        for s in m.signals:
+            assert s.minimum is not None and s.maximum is not None, s.name
+            assert s.comment or s.name.endswith(("_CRC", "_Counter")) or s.choices, s.name
+
+
+def test_every_field_of_both_dataclasses_rides_on_exactly_one_signal():
+    carried = [b.field for c in CONTRACT.commands + CONTRACT.status for b in c.bindings]
+    assert set(carried) == {f.name for f in dataclasses.fields(VehicleStatus)} | {f.name for f in dataclasses.fields(HcuCommands)}
+    assert len(carried) == len(set(carried))
+    assert {c.sender for c in CONTRACT.commands} == {"HCU"}
+
+
+def test_round_trip_is_within_the_resolution_of_each_signal():
+    status = VehicleStatus(accel_pedal=0.2285, brake_pedal=0.0123, brake_switch=True, vehicle_speed=13.9,
+                           gear_select=3, engine_speed=251.3, engine_torque=-12.34, engine_torque_max=112.0,
+                           engine_torque_min=-21.0, engine_state=3, fuel_rate=1.234, isg_speed=251.3,
+                           isg_torque=-33.3, isg_motor_limit=39.8, isg_generator_limit=40.1, gear_actual=3,
+                           clutch_state=1, clutch_slip=-4.2, soc=0.6123, battery_voltage=191.2,
+                           battery_current=-41.5, charge_power_limit=9876.0, discharge_power_limit=10000.0)
+    decoded = VehicleStatus()
+    for codec in CONTRACT.status:
+        codec.decode_into(codec.encode(status, 7), decoded)
+    for codec in CONTRACT.status:
+        for b in codec.bindings:
+            step = codec.message.get_signal_by_name(b.signal).conversion.scale * b.to_si
+            assert abs(getattr(decoded, b.field) - getattr(status, b.field)) <= step / 2 + 1e-9, b.field
+            assert type(getattr(decoded, b.field)) is type(getattr(status, b.field)), b.field
+
+
+def test_out_of_range_values_saturate_instead_of_wrapping():
+    codec = CONTRACT.by_name["HCU_McuCommand"]
+    out = HcuCommands()
+    codec.decode_into(codec.encode(HcuCommands(isg_torque_request=-5000.0), 0), out)
+    assert out.isg_torque_request == pytest.approx(-200.0)
+
+
+def test_crc_detects_a_flipped_bit_and_the_counter_is_in_bits_8_to_11():
+    codec = CONTRACT.by_name["HCU_EmsCommand"]
+    payload = codec.encode(HcuCommands(engine_torque_request=42.0), 13)
+    assert codec.crc_ok(payload) and codec.counter(payload) == 13
+    corrupt = bytearray(payload)
+    corrupt[3] ^= 0x10
+    assert not codec.crc_ok(bytes(corrupt))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(CONTRACT.status + CONTRACT.commands), st.binary(min_size=0, max_size=12))
+def test_random_payloads_never_pass_as_valid_unless_their_crc_is_right(codec, payload):
+    supervisor = MessageSupervisor(codec)
+    accepted = supervisor.frame(payload)
+    assert accepted == (len(payload) == codec.length and codec.crc_ok(payload))
+    if accepted:       # a frame that passes E2E must also decode
+        codec.decode_into(payload, VehicleStatus() if codec.sender != "HCU" else HcuCommands())
+
+
+def test_safe_values_are_the_dbc_start_values():
+    safe = CONTRACT.command_defaults()
+    assert safe.isg_torque_request == 0.0 and safe.isg_mode == 0
+    assert safe.engine_torque_request == 0.0 and safe.engine_mode == 1   # torque mode, idle governor
+    assert safe.clutch_request == 0 and safe.gear_request == 0           # clutch opened, neutral
+    assert CONTRACT.by_name["HCU_BmsCommand"].hold_last_on_timeout
+
+
+def test_a_malformed_dbc_gives_one_line(tmp_path):
+    bad = tmp_path / "bad.dbc"
+    bad.write_text("VERSION \"\"\nBO_ 100 X: 8 HCU\n SG_ broken\n")
+    with pytest.raises(ContractError) as err:
+        BusContract(bad)
+    assert "bad.dbc" in str(err.value) and "\n" not in str(err.value)
+    with pytest.raises(ContractError, match="no such DBC"):
+        BusContract(tmp_path / "missing.dbc")
+
+
+def test_a_dbc_without_the_e2e_layout_is_refused(tmp_path):
+    text = default_dbc().read_text().replace("SG_ EMS_Status_Counter : 8|4@1+", "SG_ EMS_Status_Counter : 8|8@1+")
+    path = tmp_path / "x.dbc"
+    path.write_text(text)
+    with pytest.raises(ContractError, match="EMS_Status_Counter at bit 8, 4 bits"):
+        BusContract(path)
