@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The real SocketCAN path, tested for real: under a Linux kernel with vcan0 (a QEMU guest, see
+# ../shared/tools/vcan-vm), `isg-hil run` on socketcan/vcan0 with our HCU as its own process, while
+# `candump -L vcan0` beside it records what is on the bus; cantools must decode that capture.
+# Fails (does not skip) when the VM cannot start.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VM=${VCAN_VM:-../shared/tools/vcan-vm/run-in-vcan-vm.sh}
+if [ ! -x "$VM" ]; then
+    echo "vcan-check: FAILED: the vcan VM runner $VM is missing" >&2; exit 1
+fi
+OUT=runs/vcan-check
+rm -rf "$OUT"; mkdir -p "$OUT"
+SCALE=${VCAN_CHECK_TIME_SCALE:-0.5}
+set +e
+"$VM" sh -c "
+  candump -L vcan0 > $OUT/candump.log 2>$OUT/candump.err &
+  C=\$!
+  .venv/bin/python -m isg_hil.cli run --interface socketcan --channel vcan0 --cycle nedc --from 0 --to 30 \
+      --time-scale $SCALE --hcu-wait 120 --trace $OUT/trace.log --out $OUT --no-ui
+  R=\$?
+  sleep 0.5; kill \$C
+  exit \$R
+"
+rc=$?
+set -e
+if [ $rc -eq 125 ]; then
+    echo "vcan-check: FAILED: the vcan VM did not start (status 125)" >&2; exit 1
+fi
+if [ $rc -ne 0 ]; then
+    echo "vcan-check: FAILED: isg-hil run on vcan0 exited with $rc (see $OUT/hcu.log)" >&2; exit 1
+fi
+.venv/bin/python - "$OUT" <<'PY'
+import json, subprocess, sys
+out = sys.argv[1]
+summary = json.load(open(f"{out}/summary.json"))
+bus = summary["bus"]
+assert bus["interface"] == "socketcan" and bus["channel"] == "vcan0", bus
+assert summary["completed"], "the cycle did not complete"
+assert bus["hcu_pid"], "no HCU process"
+lines = open(f"{out}/candump.log").read().splitlines()
+assert lines, "candump captured nothing"
+done = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", "dbc/isg_hybrid.dbc"],
+                      input="\n".join(lines) + "\n", capture_output=True, text=True, check=True)
+decoded = [l for l in done.stdout.splitlines() if " :: " in l]
+names = {l.split(" :: ")[1].split("(")[0] for l in decoded}
+assert len(decoded) == len(lines), f"{len(lines) - len(decoded)} candump frames did not decode"
+assert any(n.startswith("HCU_") for n in names) and "EMS_Status" in names, names
+print(f"vcan-check: ok: {len(lines)} frames captured by candump on vcan0, all decoded; "
+      f"{len(names)} messages; HCU pid {bus['hcu_pid']}; timeouts {bus['timeouts']}; "
+      f"jitter p99 {bus['loop']['jitter_us_p99']} us at time scale {bus['time_scale']}")
+PY
