@@ -111,19 +111,26 @@ def test_bus_run_is_equivalent_to_the_offline_loop(bus_run, tmp_path):
     assert abs(bus["pedal"]["switches"] - off["pedal"]["switches"]) <= 2
 
 
+def start_hcu(env, scale):
+    """An `isg-hil hcu` process, returned once it is on the bus (its first stderr line)."""
+    hcu = subprocess.Popen(ISG_HIL + ["hcu", "--time-scale", scale], env=env, stderr=subprocess.PIPE)
+    assert hcu.stderr.readline().startswith(b"hcu: on "), "the HCU did not join the bus"
+    return hcu
+
+
 def test_killing_the_hcu_puts_the_plant_in_its_safe_state_and_a_new_hcu_recovers(tmp_path):
     env = {**os.environ, "ISG_HIL_EMBEDDED_PORT": str(50000 + os.getpid() % 10000)}
     scale = "4"
-    plant = subprocess.Popen(ISG_HIL + ["plant", "--cycle", "nedc", "--from", "0", "--to", "40", "--time-scale", scale,
+    plant = subprocess.Popen(ISG_HIL + ["plant", "--cycle", "nedc", "--from", "0", "--to", "60", "--time-scale", scale,
                                         "--out", str(tmp_path / "D"), "--no-ui"], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)                                   # the plant brings up the embedded bus
-    first = subprocess.Popen(ISG_HIL + ["hcu", "--time-scale", scale], env=env, stderr=subprocess.PIPE)
-    time.sleep(5.0)                                   # about 15 s of the cycle with the first HCU
+    first = start_hcu(env, scale)
+    time.sleep(3.0)                                   # about 12 s of the cycle with the first HCU
     first.send_signal(signal.SIGKILL)
     first.wait()
-    time.sleep(1.0)                                   # 4 s of the cycle with no HCU at all
-    second = subprocess.Popen(ISG_HIL + ["hcu", "--time-scale", scale], env=env, stderr=subprocess.PIPE)
+    time.sleep(1.0)                                   # about 4 s of the cycle with no HCU at all
+    second = start_hcu(env, scale)
     stdout, stderr = plant.communicate(timeout=120)
     second.send_signal(signal.SIGTERM)
     # 0: stopped by SIGTERM; 3: it saw the plant's embedded bus close first. Never a traceback.
@@ -142,4 +149,6 @@ def test_killing_the_hcu_puts_the_plant_in_its_safe_state_and_a_new_hcu_recovers
             assert s["frames"] > 0 and s["period_s_p99"] < 1.0
     stamps = [float(line.split(")")[0][1:]) for line in (tmp_path / "D" / "trace.log").read_text().splitlines()
               if " 0A1#" in line]
-    assert max(np.diff(stamps)) >= 0.5                # the silence, in wall seconds, visible in the trace
+    gaps = np.diff(stamps)
+    assert gaps.max() >= 0.5                          # the silence, in wall seconds, visible in the trace
+    assert len(stamps) - int(gaps.argmax()) > 500     # and the second HCU commanded after it (recovery)

@@ -119,12 +119,12 @@ def cmd_run(args) -> int:
 
 def cmd_hcu(args) -> int:
     """Our HCU strategy as its own process."""
+    stop = StopFlag().install()          # first: a SIGTERM during start-up still ends cleanly
     cal = config.load_calibration(args.ecus)
     contract = BusContract(args.dbc)
     opts = sim.RunOptions(regen=args.regen, variant=args.variant)
     strategy = sim.build_hcu(cal, opts)
     bus, bus_config = join_bus(args.interface, args.channel)
-    stop = StopFlag().install()
     node = HcuNode(bus, contract, strategy, opts.cycle_s, args.time_scale, stop=stop)
     print(f"hcu: on {describe(bus_config)}, variant {args.variant}, regen {strategy.regen_mode}, "
           f"time scale {args.time_scale:g}", file=sys.stderr, flush=True)
