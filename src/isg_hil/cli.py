@@ -11,11 +11,10 @@ import argparse
 import csv
 import json
 import sys
-import time
 from pathlib import Path
 
 from isg_hil import config, metrics, sim
-from isg_hil.cycles import CYCLES, CycleError, load_cycle
+from isg_hil.cycles import CYCLES, CycleError
 from isg_hil.driver import DRIVERS
 from isg_hil.hcu import REGEN_MODES, VARIANTS
 from isg_hil.bus.codec import ContractError
@@ -23,6 +22,7 @@ from isg_hil.bus.embedded import EmbeddedBusError
 from isg_hil.bus.selection import BusSelectionError
 from isg_hil.bus.trace import TraceError
 from isg_hil.plot import PlotError, plot_run
+from isg_hil.run_inputs import prepare_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell.common import BenchError
 
@@ -98,17 +98,7 @@ def _progress(quiet: bool):
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    cal = config.load_calibration(args.ecus)
-    if args.soc is not None and not cal.bms.soc_hard_min < args.soc < cal.bms.soc_hard_max:
-        raise UserError(f"--soc {args.soc:g} must lie inside the battery's hard limits "
-                        f"({cal.bms.soc_hard_min:g}, {cal.bms.soc_hard_max:g})")
-    opts = sim.RunOptions(driver=args.driver, regen=args.regen, variant=args.variant, dt=args.dt, soc_initial=args.soc)
-    cycle = load_cycle(args.cycle, opts.cycle_s, args.repeat, args.t_from, args.t_to)
-    out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create run directory {out}: {exc.strerror}") from None
+    cal, opts, cycle, out = prepare_run(args)
     bar, progress = _progress(args.quiet)
     if bar is not None:
         with bar:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -16,7 +15,7 @@ from isg_hil.bus.codec import BusContract
 from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, decode_frames, trace_stats
-from isg_hil.cycles import load_cycle
+from isg_hil.run_inputs import prepare_run
 from isg_hil.shell.common import BenchError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
 from isg_hil.shell.plant import BenchOptions, PlantBench
@@ -39,10 +38,6 @@ def add_bench_options(p: argparse.ArgumentParser, seconds_type) -> None:
     p.add_argument("--hcu-wait", type=seconds_type, default=30.0, metavar="S",
                    help="wall seconds to wait for the HCU's first frames (default 30)")
     p.add_argument("--no-ui", action="store_true", help="no live view; one line per phase on stderr")
-
-
-def _run_options(args) -> sim.RunOptions:
-    return sim.RunOptions(driver=args.driver, regen=args.regen, variant=args.variant, dt=args.dt, soc_initial=args.soc)
 
 
 
@@ -69,14 +64,7 @@ def _finish(args, bench: PlantBench, result: sim.RunResult, out: Path, extra: di
 def _plant_session(args, stack: ExitStack, port: int):
     """Check every input, then bring up the bus and the trace; all are closed by `stack`."""
     contract = BusContract(args.dbc)
-    cal = config.load_calibration(args.ecus)
-    opts = _run_options(args)
-    cycle = load_cycle(args.cycle, opts.cycle_s, args.repeat, args.t_from, args.t_to)
-    out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BenchError(f"cannot create run directory {out}: {exc.strerror}") from None
+    cal, opts, cycle, out = prepare_run(args)
     stop = StopFlag().install()
     handle = bring_up_bus(stack, args.interface, args.channel, port)
     bus = open_bus(handle.config)
