@@ -5,9 +5,13 @@
 # Fails (does not skip) when the VM cannot start.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-VM=${VCAN_VM:-../shared/tools/vcan-vm/run-in-vcan-vm.sh}
-if [ ! -x "$VM" ]; then
-    echo "vcan-check: FAILED: the vcan VM runner $VM is missing" >&2; exit 1
+# the runner sits in ../shared next to the project; a clone elsewhere (CI) finds the workspace's copy
+VM=""
+for candidate in "${VCAN_VM:-}" ../shared/tools/vcan-vm/run-in-vcan-vm.sh /work/shared/tools/vcan-vm/run-in-vcan-vm.sh; do
+    if [ -n "$candidate" ] && [ -x "$candidate" ]; then VM=$candidate; break; fi
+done
+if [ -z "$VM" ]; then
+    echo "vcan-check: FAILED: no vcan VM runner (set VCAN_VM, or put ../shared/tools/vcan-vm next to the project)" >&2; exit 1
 fi
 OUT=runs/vcan-check
 rm -rf "$OUT"; mkdir -p "$OUT"
