@@ -69,7 +69,7 @@ def test_run_uses_two_processes_and_writes_summary_and_trace(bus_run):
     summary = json.loads((out / "summary.json").read_text())
     bus = summary["bus"]
     assert bus["hcu_pid"] in seen_hcu and bus["hcu_pid"] != plant_pid     # visible as its own process
-    assert bus["interface"] == "remote" and bus["channel"].startswith("ws://127.0.0.1:")
+    assert bus["interface"] == "embedded" and bus["channel"].startswith("127.0.0.1:")
     assert bus["time_scale"] == SCALE and summary["completed"]
     assert bus["loop"]["steps"] == 200_001 - 1 + 10                      # every plant step of 0..200 s ran
     for key in ("e2e_errors", "timeouts", "safe_state_s"):

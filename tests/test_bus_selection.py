@@ -72,5 +72,14 @@ def test_an_unknown_interface_is_named(tmp_path):
 
 
 def test_opening_a_bus_that_fails_gives_one_line():
-    with pytest.raises(BusSelectionError, match="cannot open remote ws://127.0.0.1:9/"):
-        selection.open_bus({"interface": "remote", "channel": "ws://127.0.0.1:9/"})
+    with pytest.raises(BusSelectionError, match="cannot open embedded 127.0.0.1:9: no embedded bus at 127.0.0.1:9"):
+        selection.open_bus({"interface": "embedded", "channel": "127.0.0.1:9"})
+
+
+def test_the_embedded_bus_is_loopback_only():
+    with pytest.raises(BusSelectionError, match="loopback-only"):
+        selection.open_bus({"interface": "embedded", "channel": "10.0.0.1:54701"})
+
+
+def test_embedded_with_a_channel_joins_that_bus(tmp_path):
+    assert select_bus("embedded", "127.0.0.1:6000", sysfs=tmp_path) == {"interface": "embedded", "channel": "127.0.0.1:6000"}

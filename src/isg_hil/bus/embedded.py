@@ -1,12 +1,14 @@
 """The embedded bus: a lossless, loopback-only, cross-process python-can bus for machines
 without SocketCAN.
 
-It is python-can-remote's server in a process of its own, bound to 127.0.0.1 only, over a
-python-can `virtual` channel that every client connection joins. A client opens it with
-`can.Bus(interface="remote", channel="ws://127.0.0.1:PORT/")` exactly as it would open vcan0, so
-the HCU process needs nothing special (`CAN_INTERFACE`/`CAN_CHANNEL` in its environment do).
-The server pins the interface and the channel itself: it merges a client's bus request with its
-own configuration, and without the pin a client could ask it to open any interface.
+It is the relay of `isg_hil.bus.relay` in a process of its own, bound to 127.0.0.1 only. A client
+opens it with `can.Bus(interface="embedded", channel="127.0.0.1:PORT")` (a python-can interface
+this package registers) exactly as it would open vcan0, so the HCU process needs nothing special:
+`CAN_INTERFACE`/`CAN_CHANNEL` in its environment do.
+
+It replaced python-can-remote's websocket server, which relayed every frame through Python-level
+websocket (un)masking and cost more CPU than the plant itself (measured: 50 % of a core at time
+scale 3); see the README for the figures of both.
 
     python -m isg_hil.bus.embedded [--port N]     # serve until SIGINT/SIGTERM; prints the channel
 """
@@ -14,7 +16,6 @@ own configuration, and without the pin a client could ask it to open any interfa
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 import signal
 import subprocess
@@ -23,8 +24,7 @@ import time
 from dataclasses import dataclass
 
 LOOPBACK = "127.0.0.1"
-DEFAULT_PORT = 54701        # python-can-remote's default port
-VIRTUAL_CHANNEL = "isg-hil"
+DEFAULT_PORT = 54701
 READY_PREFIX = "embedded bus ready: "
 
 
@@ -38,7 +38,7 @@ def embedded_port() -> int:
 
 
 def channel_url(port: int) -> str:
-    return f"ws://{LOOPBACK}:{port}/"
+    return f"{LOOPBACK}:{port}"
 
 
 @dataclass
@@ -50,11 +50,11 @@ class EmbeddedBus:
 
     @property
     def config(self) -> dict:
-        return {"interface": "remote", "channel": channel_url(self.port)}
+        return {"interface": "embedded", "channel": channel_url(self.port)}
 
     def environment(self) -> dict:
         """What a child process needs to join this bus through python-can's own configuration."""
-        return {"CAN_INTERFACE": "remote", "CAN_CHANNEL": channel_url(self.port)}
+        return {"CAN_INTERFACE": "embedded", "CAN_CHANNEL": channel_url(self.port)}
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -82,7 +82,7 @@ def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
     while time.monotonic() < deadline:
         line = process.stdout.readline()
         if line.startswith(READY_PREFIX):
-            return EmbeddedBus(process, int(line[len(READY_PREFIX):].strip().rsplit(":", 1)[1].strip("/")))
+            return EmbeddedBus(process, int(line[len(READY_PREFIX):].strip().rsplit(":", 1)[1]))
         if not line and process.poll() is not None:
             break
     process.kill()
@@ -92,29 +92,24 @@ def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
 
 
 def serve(port: int) -> int:
-    import can
-    from can_remote.server import RemoteServer
+    from isg_hil.bus.relay import RelayServer
 
-    logging.basicConfig(level=logging.WARNING, format="embedded bus: %(message)s")
-    can.set_logging_level("warning")
     try:
-        server = RemoteServer(LOOPBACK, port, interface="virtual", channel=VIRTUAL_CHANNEL,
-                              receive_own_messages=False)
+        server = RelayServer(port)
     except OSError as exc:
         print(f"embedded bus: cannot listen on {LOOPBACK}:{port}: {exc.strerror}", file=sys.stderr)
         return 2
 
     def stop(signum, frame):
-        raise KeyboardInterrupt
+        server.running = False
 
     signal.signal(signal.SIGTERM, stop)
-    print(f"{READY_PREFIX}{channel_url(server.server_port)}", flush=True)
+    signal.signal(signal.SIGINT, stop)
+    print(f"{READY_PREFIX}{channel_url(server.port)}", flush=True)
     try:
-        server.serve_forever(poll_interval=0.2)
-    except KeyboardInterrupt:
-        pass
+        server.serve_forever()
     finally:
-        server.server_close()
+        server.close()
     return 0
 
 

@@ -8,6 +8,10 @@ Order, as python-can users expect:
 3. `socketcan` on `vcan0` when that network interface exists;
 4. otherwise the embedded bus (`isg_hil.bus.embedded`), which the caller starts.
 
+`embedded` is also a python-can interface (`isg_hil.bus.relay`): with a channel
+(`127.0.0.1:PORT`) it joins that embedded bus; without one it means "the embedded bus" and the
+caller starts it (`isg-hil run`, `plant`) or joins it on its well-known port (`isg-hil hcu`).
+
 A SocketCAN channel is checked before it is opened, so that a missing or down interface gives a
 one-line error that says what to do, not an errno from deep inside python-can.
 """
@@ -63,9 +67,10 @@ def python_can_config() -> dict | None:
 
 def select_bus(interface: str | None = None, channel: str | None = None,
                sysfs: Path = SYSFS_NET) -> dict:
-    """The `can.Bus` keyword arguments to use, or {'interface': 'embedded'} for the embedded bus."""
+    """The `can.Bus` keyword arguments to use, or {'interface': 'embedded'} (no channel) for the
+    embedded bus that the caller starts or joins."""
     if interface == EMBEDDED:
-        return {"interface": EMBEDDED}
+        return {"interface": EMBEDDED, "channel": channel} if channel else {"interface": EMBEDDED}
     if interface:
         if interface not in can.VALID_INTERFACES:
             raise BusSelectionError(f"unknown python-can interface '{interface}' "
@@ -86,6 +91,8 @@ def select_bus(interface: str | None = None, channel: str | None = None,
                 return {"interface": EMBEDDED}
         elif channel is not None:
             config = {**config, "channel": channel}
+        if config["interface"] == EMBEDDED and not config.get("channel"):
+            return {"interface": EMBEDDED}
     if config["interface"] == "socketcan":
         check_socketcan_channel(str(config.get("channel")), sysfs)
     return config
@@ -98,6 +105,11 @@ def open_bus(config: dict) -> can.BusABC:
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         where = f"{config.get('interface')} {config.get('channel', '')}".strip()
         raise BusSelectionError(f"cannot open {where}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+
+
+def needs_embedded_server(config: dict) -> bool:
+    """True for the embedded bus without a channel: the caller starts (or joins) the server."""
+    return config["interface"] == EMBEDDED and not config.get("channel")
 
 
 def describe(config: dict) -> str:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
-from isg_hil.bus.selection import EMBEDDED, open_bus, select_bus
+from isg_hil.bus.selection import needs_embedded_server, open_bus, select_bus
 from isg_hil.shell.common import BenchError
 
 
@@ -30,7 +30,7 @@ class BusHandle:
 def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, port: int) -> BusHandle:
     """Select the bus; start the embedded bus (stopped when `stack` closes) if that is the choice."""
     config = select_bus(interface, channel)
-    if config["interface"] == EMBEDDED:
+    if needs_embedded_server(config):
         try:
             embedded = stack.enter_context(start_embedded_bus(port))
         except EmbeddedBusError as exc:
@@ -46,9 +46,9 @@ def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, p
 def join_bus(interface: str | None, channel: str | None):
     """The HCU side: the selected bus, or the embedded bus a plant already started."""
     config = select_bus(interface, channel)
-    if config["interface"] == EMBEDDED:
+    if needs_embedded_server(config):
         port = embedded_port()
-        config = {"interface": "remote", "channel": channel_url(port)}
+        config = {"interface": "embedded", "channel": channel_url(port)}
         try:
             return open_bus(config), config
         except Exception:

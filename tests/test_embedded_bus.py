@@ -1,0 +1,84 @@
+"""The embedded bus: lossless, ordered, broadcast to every other client, loopback only."""
+
+import time
+
+import can
+import pytest
+
+from isg_hil.bus.embedded import start_embedded_bus
+
+BURST = 20_000
+
+
+@pytest.fixture(scope="module")
+def embedded():
+    with start_embedded_bus(0) as bus:
+        yield bus
+
+
+def drain(bus, n, timeout_s=20.0):
+    got, deadline = [], time.monotonic() + timeout_s
+    while len(got) < n and time.monotonic() < deadline:
+        msg = bus.recv(0.5)
+        if msg is not None:
+            got.append(msg)
+    return got
+
+
+def test_a_burst_reaches_every_other_client_complete_and_in_order(embedded):
+    sender, a, b = (can.Bus(**embedded.config) for _ in range(3))
+    try:
+        time.sleep(0.2)
+        started = time.perf_counter()
+        for i in range(BURST):
+            sender.send(can.Message(arbitration_id=0x100 + i % 0x600, data=i.to_bytes(4, "little") + b"\x5a" * (i % 5),
+                                    is_extended_id=False))
+        for receiver in (a, b):
+            got = drain(receiver, BURST)
+            assert len(got) == BURST
+            assert [int.from_bytes(m.data[:4], "little") for m in got] == list(range(BURST))
+            assert all(m.dlc == 4 + i % 5 and m.arbitration_id == 0x100 + i % 0x600 for i, m in enumerate(got))
+        rate = BURST / (time.perf_counter() - started)
+        print(f"embedded bus: {BURST} frames to 2 receivers, {rate:,.0f} frames/s")
+        assert sender.recv(0.2) is None                       # a node does not receive its own frames
+    finally:
+        for bus in (sender, a, b):
+            bus.shutdown()
+
+
+def test_flags_and_extended_ids_survive(embedded):
+    a, b = can.Bus(**embedded.config), can.Bus(**embedded.config)
+    try:
+        time.sleep(0.1)
+        a.send(can.Message(arbitration_id=0x1ABCDE01, data=b"\x01\x02", is_extended_id=True))
+        a.send(can.Message(arbitration_id=0x123, is_remote_frame=True, dlc=3, is_extended_id=False))
+        ext, rtr = drain(b, 2)
+        assert ext.is_extended_id and ext.arbitration_id == 0x1ABCDE01 and bytes(ext.data) == b"\x01\x02"
+        assert rtr.is_remote_frame and rtr.dlc == 3 and rtr.arbitration_id == 0x123
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_a_client_leaving_does_not_disturb_the_others(embedded):
+    a, b, c = (can.Bus(**embedded.config) for _ in range(3))
+    try:
+        time.sleep(0.1)
+        c.shutdown()
+        a.send(can.Message(arbitration_id=0x200, data=b"\xff", is_extended_id=False))
+        assert [m.arbitration_id for m in drain(b, 1)] == [0x200]
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_classic_can_only():
+    from isg_hil.bus.relay import RelayBus
+
+    with start_embedded_bus(0) as server:
+        bus = RelayBus(server.config["channel"])
+        try:
+            with pytest.raises(can.CanOperationError, match="classic CAN"):
+                bus.send(can.Message(arbitration_id=1, data=bytes(12), is_fd=True))
+        finally:
+            bus.shutdown()
