@@ -108,6 +108,18 @@ class MessageCodec:
             value = values[b.signal] * b.to_si
             setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
 
+    def decode_plausible_into(self, payload: bytes, target) -> bool:
+        """Like `decode_into`, but only if every signal lies inside its DBC range; False otherwise
+        (an implausible frame is used no more than a corrupt one, and `target` is left untouched)."""
+        values = self.message.decode(payload, decode_choices=False, scaling=True)
+        for b in self.bindings:
+            if not b.minimum <= values[b.signal] <= b.maximum:
+                return False
+        for b in self.bindings:
+            value = values[b.signal] * b.to_si
+            setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
+        return True
+
     def apply_safe_values(self, target) -> None:
         for b in self.bindings:
             setattr(target, b.field, b.safe_value if b.kind is float else b.kind(round(b.safe_value)))

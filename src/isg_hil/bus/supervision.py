@@ -27,6 +27,7 @@ class MessageSupervisor:
         self.counter_errors = 0                 # repeated counter (frozen sender)
         self.lost_frames = 0                    # counter jumps (frames lost in between)
         self.length_errors = 0
+        self.range_errors = 0                   # E2E-valid frames with a signal outside its DBC range
 
     def frame(self, payload: bytes) -> bool:
         """Check one received frame; True when it is fresh and may be used."""
@@ -46,6 +47,11 @@ class MessageSupervisor:
         self.last_counter = counter
         self.fresh = True
         return True
+
+    def implausible(self) -> None:
+        """The frame just accepted by `frame()` carried a value outside its range: do not use it."""
+        self.fresh = False
+        self.range_errors += 1
 
     def tick(self, dt: float) -> bool:
         """Once per receiver cycle of `dt` s: True while the message is valid (not timed out)."""

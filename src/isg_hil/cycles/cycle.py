@@ -70,19 +70,34 @@ def _read_segments(table: str) -> list[Segment]:
         raise CycleError(f"cycle table '{table}.csv' not found") from None
     lines = [line for line in text.splitlines() if line and not line.startswith("#")]
     rows = list(csv.DictReader(io.StringIO("\n".join(lines))))
+    return parse_segments([(r["duration_s"], r["from_kmh"], r["to_kmh"], r["gear"], r["operation"]) for r in rows],
+                          f"cycle table '{table}.csv'")
+
+
+def parse_segments(rows, where: str) -> list[Segment]:
+    """Segments from rows (duration_s, from_kmh, to_kmh, gear code, operation), as in the CSV tables."""
     segments: list[Segment] = []
     for i, row in enumerate(rows):
-        code = row["gear"].strip().upper()
-        if code == "PM":
-            gear, clutch_open = 0, False
-        elif code == "GC":
-            gear, clutch_open = -1, True          # resolved to the next segment's gear below
-        elif code.startswith("K"):
-            gear, clutch_open = int(code[1:]), True
-        else:
-            gear, clutch_open = int(code), False
-        segments.append(Segment(float(row["duration_s"]), float(row["from_kmh"]), float(row["to_kmh"]),
-                                gear, clutch_open, row["operation"].strip()))
+        try:
+            duration, v0, v1, code, operation = row
+            duration, v0, v1 = float(duration), float(v0), float(v1)
+            code = str(code).strip().upper()
+            if code == "PM":
+                gear, clutch_open = 0, False
+            elif code == "GC":
+                gear, clutch_open = -1, True          # resolved to the next segment's gear below
+            elif code.startswith("K"):
+                gear, clutch_open = int(code[1:]), True
+            else:
+                gear, clutch_open = int(code), False
+        except (TypeError, ValueError):
+            raise CycleError(f"{where}: segment {i + 1} must be [duration_s, from_kmh, to_kmh, gear, operation] "
+                             f"with gear n, Kn, PM or GC, got {row!r}") from None
+        if duration <= 0 or v0 < 0 or v1 < 0 or not 0 <= gear <= 5 and gear != -1:
+            raise CycleError(f"{where}: segment {i + 1} needs duration > 0, speeds >= 0 and gear 0..5, got {row!r}")
+        segments.append(Segment(duration, v0, v1, gear, clutch_open, str(operation).strip()))
+    if not segments:
+        raise CycleError(f"{where}: no segments")
     for i, seg in enumerate(segments):
         if seg.gear == -1:
             nxt = next((s.gear for s in segments[i + 1:] if s.gear > 0), 0)
@@ -95,9 +110,15 @@ def load_cycle(name: str = "nedc", dt: float = 0.01, repeat: int = 1,
     """Sample cycle `name` every `dt` seconds, cut to [t_from, t_to] and repeated `repeat` times."""
     if name not in CYCLES:
         raise CycleError(f"unknown cycle '{name}' (known: {', '.join(sorted(CYCLES))})")
+    segments = [seg for table in CYCLES[name] for seg in _read_segments(table)]
+    return sample_segments(name, segments, dt, repeat, t_from, t_to)
+
+
+def sample_segments(name: str, segments: list[Segment], dt: float = 0.01, repeat: int = 1,
+                    t_from: float | None = None, t_to: float | None = None) -> DriveCycle:
+    """Sample `segments` every `dt` seconds, cut to [t_from, t_to] and repeated `repeat` times."""
     if repeat < 1:
         raise CycleError(f"--repeat must be at least 1, got {repeat}")
-    segments = [seg for table in CYCLES[name] for seg in _read_segments(table)]
     total = sum(s.duration_s for s in segments)
     start = 0.0 if t_from is None else float(t_from)
     stop = total if t_to is None else float(t_to)

@@ -1,6 +1,7 @@
 """BMS: reports SoC, terminal voltage and current, and the charge/discharge power limits, which
 fall to zero at the hard SoC limits; operates the main contactor. The BMS keeps its contactor
-state when HCU commands are lost (opening it under load would be the unsafe choice)."""
+state when HCU commands are lost (opening it under load would be the unsafe choice). An internal
+fault (`internal_fault_open`, set by a bench scenario) opens it whatever the HCU requests."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ class BmsNode:
         self.charge_max, self.discharge_max = bms.charge_power_max_W, bms.discharge_power_max_W
         self.taper = bms.power_taper_soc
         self.contactor_closed = True
+        self.internal_fault_open = False
         self.voltage = battery.v_nominal
         self.current = 0.0
 
@@ -25,6 +27,6 @@ class BmsNode:
         return charge, discharge
 
     def step(self, contactor_request: bool, soc: float, isg_torque: float, omega: float) -> None:
-        self.contactor_closed = contactor_request
+        self.contactor_closed = contactor_request and not self.internal_fault_open
         power = self.battery.power(isg_torque, omega) if self.contactor_closed else 0.0
         self.voltage, self.current = self.battery.terminal(soc, power)

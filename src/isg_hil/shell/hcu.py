@@ -6,10 +6,12 @@ status message (3 cycles without a fresh frame: timed out); run the strategy; en
 command messages with their counters and CRCs and send them.
 
 It sends nothing until it has seen every status message once (a real HCU waits for its peers
-before it commands them). Its reaction to a silent or corrupt peer: with an MCU or BMS status
-message timed out, it plans without the ISG (both ISG limits taken as zero, ISG commanded off),
-since it no longer knows what the machine and the battery allow; the other signals keep their last
-valid value, and the plant-side ECUs supervise the HCU in turn.
+before it commands them). A frame with a signal outside its DBC range counts as a corrupt one.
+Its reaction to a silent or corrupt peer: with an EMS, MCU or BMS status message timed out, it
+plans without the ISG (both ISG limits taken as zero, ISG commanded off): without the MCU and BMS
+it no longer knows what the machine and the battery allow, without the EMS it cannot split the
+torque against the engine's; the engine alone takes the driver demand. The other signals keep
+their last valid value, and the plant-side ECUs supervise the HCU in turn.
 """
 
 from __future__ import annotations
@@ -24,11 +26,11 @@ from isg_hil.realtime.loop import try_realtime_priority
 from isg_hil.shell.common import BenchError, StopFlag, frame
 from isg_hil.signals import IsgMode
 
-ISG_NEEDS = ("MCU", "BMS")
+ISG_NEEDS = ("EMS", "MCU", "BMS")     # senders without whose status the ISG is switched off
 
 
 class BusLost(BenchError):
-    """The bus closed under the HCU (e.g. the plant that owned the embedded bus has finished)."""     # senders without whose status the ISG is switched off
+    """The bus closed under the HCU (e.g. the plant that owned the embedded bus has finished)."""
 
 
 class HcuNode:
@@ -57,8 +59,9 @@ class HcuNode:
             if codec is None or msg.is_error_frame or msg.is_remote_frame:
                 continue
             payload = bytes(msg.data)
-            if self.supervisors[msg.arbitration_id].frame(payload):
-                codec.decode_into(payload, self.status)
+            supervisor = self.supervisors[msg.arbitration_id]
+            if supervisor.frame(payload) and not codec.decode_plausible_into(payload, self.status):
+                supervisor.implausible()
 
     def step(self) -> bool:
         """One HCU cycle; False while it is still waiting for its peers."""
@@ -74,8 +77,7 @@ class HcuNode:
         if isg_lost:
             cmd.isg_mode, cmd.isg_torque_request = IsgMode.OFF, 0.0
         for codec in self.contract.commands:
-            msg = frame(codec.frame_id, codec.encode(cmd, self.counters[codec.frame_id]))
-            self.counters[codec.frame_id] += 1
+            msg = self.command_frame(codec, cmd)
             try:
                 self.bus.send(msg)
             except (can.CanError, OSError) as exc:
@@ -84,8 +86,15 @@ class HcuNode:
         self.cycles += 1
         return True
 
-    def run(self, max_cycles: int | None = None) -> None:
-        clock = DeadlineClock(self.cycle_s / self.time_scale)
+    def command_frame(self, codec, cmd) -> can.Message:
+        """One command frame with the message's next alive counter and its CRC."""
+        msg = frame(codec.frame_id, codec.encode(cmd, self.counters[codec.frame_id]))
+        self.counters[codec.frame_id] += 1
+        return msg
+
+    def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
+        """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""
+        clock = DeadlineClock((period_s or self.cycle_s) / self.time_scale)
         clock.features = try_realtime_priority()
         clock.start()
         n = 0
@@ -96,6 +105,7 @@ class HcuNode:
 
     def report(self) -> str:
         e2e = sum(s.e2e_errors for s in self.supervisors.values())
+        implausible = sum(s.range_errors for s in self.supervisors.values())
         timeouts = sum(s.timeouts for s in self.supervisors.values())
         return (f"hcu: {self.cycles} cycles, {self.sent} frames sent, {e2e} E2E errors, "
-                f"{timeouts} peer timeouts, ISG inhibited {self.isg_inhibited_cycles} cycles")
+                f"{implausible} implausible frames, {timeouts} peer timeouts, ISG inhibited {self.isg_inhibited_cycles} cycles")

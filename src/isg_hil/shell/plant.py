@@ -86,14 +86,20 @@ class PlantBench:
         self.hcu_pid: int | None = None
         self.t = 0.0                                   # simulated time of the current step
         self.watch = None                              # () -> reason the HCU cannot answer, or None
+        self.started_wall: float | None = None         # time.time() when the cycle started
+        self.injector = None                           # a testing.faults.FaultInjector, or None
+        self.on_cycle = None                           # (t) -> None, once per controller cycle (bench control)
+        self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
 
     # --- frames --------------------------------------------------------------------------------
     def receive(self) -> None:
-        bus, trace, book, t = self.bus, self.trace, self.book, self.t
+        bus, trace, book, t, injector = self.bus, self.trace, self.book, self.t, self.injector
         while True:
             msg = bus.recv(0.0)
             if msg is None:
                 return
+            if injector is not None and not injector.incoming_allowed():
+                continue                               # the HCU's link is cut: its frames never arrive
             if trace is not None:
                 trace.write(msg)
             codec = self.command_by_id.get(msg.arbitration_id)
@@ -103,8 +109,9 @@ class PlantBench:
             book.on_received(codec.name, t)
             book.on_latency(time.time() - msg.timestamp)
             payload = bytes(msg.data)
-            if self.supervisor_by_id[msg.arbitration_id].frame(payload):
-                codec.decode_into(payload, self.cmd_rx)
+            supervisor = self.supervisor_by_id[msg.arbitration_id]
+            if supervisor.frame(payload) and not codec.decode_plausible_into(payload, self.cmd_rx):
+                supervisor.implausible()
 
     def send_status(self, k: int, j: int | None = None) -> None:
         """Send the status messages due in cycle `k`; with `j`, only those whose offset is step `j`."""
@@ -113,13 +120,20 @@ class PlantBench:
                 continue
             msg = frame(codec.frame_id, codec.encode(self.status, self.counters[i]))
             self.counters[i] += 1
-            try:
-                self.bus.send(msg)
-            except can.CanError as exc:
-                raise BenchError(f"cannot send {codec.name} on {self.bus.channel_info}: {exc}") from None
-            if self.trace is not None:
-                self.trace.write(msg)
+            if self.injector is not None:
+                msg = self.injector.outgoing(msg, self.t)
+                if msg is None:
+                    continue
+            self._send(msg)
             self.book.on_sent(codec.name, self.t)
+
+    def _send(self, msg: can.Message) -> None:
+        try:
+            self.bus.send(msg)
+        except can.CanError as exc:
+            raise BenchError(f"cannot send 0x{msg.arbitration_id:03X} on {self.bus.channel_info}: {exc}") from None
+        if self.trace is not None:
+            self.trace.write(msg)
 
     def supervise_commands(self) -> bool:
         """Pick, per command message, the received or the safe values; True if all are valid."""
@@ -143,6 +157,8 @@ class PlantBench:
         while not self.stop:
             clock.wait_next()
             self.receive()
+            if self.on_cycle is not None:
+                self.on_cycle(self.t)
             if self.supervise_commands():
                 return
             sim.read_status(self.car, idle_driver, self.status, self.brake_switch_above)
@@ -171,6 +187,8 @@ class PlantBench:
         self.wait_for_hcu()
         started = time.perf_counter()
         clock.start()
+        self.started_wall = time.time()
+        injector, wall_dt = self.injector, dt / self.bench.time_scale
         for k in range(n):
             if self.stop:
                 break
@@ -179,9 +197,13 @@ class PlantBench:
                 self.t = (k * steps + j) * dt
                 self.receive()
                 if j == 0:
-                    self.in_safe_state = not self.supervise_commands()
+                    if self.on_cycle is not None:
+                        self.on_cycle(self.t)
+                    self._enter_or_leave_safe_state(not self.supervise_commands())
                     if self.in_safe_state:
                         self.safe_state_s += opts.cycle_s
+                    if injector is not None:
+                        car.bms.internal_fault_open = injector.contactor_open > 0
                     drv = lag(self.driver.step(k, perceive(s.v)))
                     sim.read_status(car, drv, self.status, self.brake_switch_above)
                     sim.apply_commands(car, self.cmd, drv, act)
@@ -190,9 +212,19 @@ class PlantBench:
                     if self.trace is not None:
                         self.trace.maybe_flush()
                 self.send_status(k, j)
+                if injector is not None:
+                    for msg in injector.extra_frames(self.t, wall_dt, time.time()):
+                        self._send(msg)
                 if k < n - 1:
                     plant.advance(s, act, 1)
         return rec.result(car, time.perf_counter() - started)
+
+    def _enter_or_leave_safe_state(self, safe: bool) -> None:
+        if safe and not self.in_safe_state:
+            self.safe_state_events.append([round(self.t, 4), None])
+        elif not safe and self.in_safe_state and self.safe_state_events:
+            self.safe_state_events[-1][1] = round(self.t, 4)
+        self.in_safe_state = safe
 
     def bus_summary(self) -> dict:
         stats = self.clock.stats().as_dict() if self.clock is not None else {}
@@ -203,9 +235,11 @@ class PlantBench:
             "messages": self.book.summary(),
             "e2e_errors": sum(x.e2e_errors for x in sup),
             "e2e": {x.codec.name: {"crc": x.crc_errors, "counter": x.counter_errors, "length": x.length_errors,
+                                   "range": x.range_errors,
                                    "lost_frames": x.lost_frames, "timeouts": x.timeouts} for x in sup},
             "timeouts": sum(x.timeouts for x in sup),
             "safe_state_s": round(self.safe_state_s, 3),
+            "safe_state_events": self.safe_state_events,
             "unknown_frames": self.book.unknown_frames,
             "receive_latency_us": self.book.latency_summary(),
             "loop": stats,

@@ -1,0 +1,212 @@
+"""A decoded, supervised view of the bus for tests: what a CANoe test module sees.
+
+A python-can `Notifier` feeds every frame to the view on its own bus connection. Each frame is
+decoded once with the DBC and checked like a receiving ECU would check it (length, E2E CRC, alive
+counter: `MessageSupervisor` bookkeeping, as opendbc's CANParser does); the view keeps the decoded
+values with their times. Values are in the DBC's physical units (km/h, rpm, %, N m), times in
+simulated seconds of the bench (wall time × time scale, from the start of the cycle).
+
+`cantools.tester` has the idea but matches exact values only and ignores send types; here every
+wait has a tolerance or a predicate and a timeout, and cycle times are judged against the DBC's
+`GenMsgCycleTime` as CANoe's cycle-time checks do.
+"""
+
+from __future__ import annotations
+
+import operator
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from isg_hil.bus.codec import BusContract, MessageCodec
+from isg_hil.bus.supervision import MessageSupervisor
+
+
+class ConditionTimeout(AssertionError):
+    """A waited-for signal condition did not come true in time."""
+
+
+@dataclass
+class PeriodCheck:
+    """The measured period of a message against its DBC cycle time (simulated milliseconds)."""
+
+    message: str
+    cycle_ms: float
+    frames: int
+    median_ms: float | None
+    p99_ms: float | None
+    max_ms: float | None
+
+    def within(self, tolerance: float) -> bool:
+        return self.median_ms is not None and abs(self.median_ms / self.cycle_ms - 1.0) <= tolerance
+
+    def __str__(self) -> str:
+        if self.median_ms is None:
+            return f"{self.message}: {self.frames} frames, no period (DBC {self.cycle_ms:g} ms)"
+        return (f"{self.message}: median {self.median_ms:.2f} ms, p99 {self.p99_ms:.2f} ms, max {self.max_ms:.2f} ms "
+                f"over {self.frames} frames (DBC {self.cycle_ms:g} ms)")
+
+
+class _Track:
+    """Everything seen of one message."""
+
+    def __init__(self, codec: MessageCodec):
+        self.codec = codec
+        self.names = [s.name for s in codec.message.signals]
+        self.wall: list[float] = []
+        self.values: list[tuple] = []
+        self.valid: list[bool] = []          # length, CRC and counter all right
+        self.supervisor = MessageSupervisor(codec)
+
+
+class BusView(can.Listener):
+    def __init__(self, bus: can.BusABC, contract: BusContract, time_scale: float = 1.0):
+        self.bus, self.contract, self.time_scale = bus, contract, time_scale
+        self.tracks = {c.frame_id: _Track(c) for c in contract.commands + contract.status}
+        self.by_name = {t.codec.name: t for t in self.tracks.values()}
+        self.signal_owner = {name: t for t in self.tracks.values() for name in t.names}
+        self.unknown_frames = 0
+        self.t0_wall: float | None = None    # wall time of simulated t = 0
+        self.lock = threading.Condition()
+        self.notifier = can.Notifier(bus, [self], timeout=0.05)
+
+    # --- receiving (Notifier thread) ----------------------------------------------------------
+    def on_message_received(self, msg: can.Message) -> None:
+        track = self.tracks.get(msg.arbitration_id)
+        if track is None or msg.is_error_frame or msg.is_remote_frame:
+            with self.lock:
+                self.unknown_frames += 1
+            return
+        payload = bytes(msg.data)
+        ok = track.supervisor.frame(payload)
+        try:
+            decoded = track.codec.message.decode(payload, decode_choices=False)
+            values = tuple(decoded[n] for n in track.names)
+        except Exception:  # a frame too short to decode: kept as seen, with no values
+            values = None
+        with self.lock:
+            track.wall.append(msg.timestamp)
+            track.values.append(values)
+            track.valid.append(ok and values is not None)
+            self.lock.notify_all()
+
+    def close(self) -> None:
+        self.notifier.stop()
+
+    # --- time -------------------------------------------------------------------------------
+    def sim(self, wall: float) -> float:
+        t0 = self.t0_wall if self.t0_wall is not None else 0.0
+        return (wall - t0) * self.time_scale
+
+    def now(self) -> float:
+        return self.sim(time.time())
+
+    # --- queries ----------------------------------------------------------------------------
+    def _track_of(self, signal: str) -> _Track:
+        track = self.signal_owner.get(signal)
+        if track is None:
+            raise KeyError(f"no signal {signal!r} in {self.contract.path}")
+        return track
+
+    def latest(self, signal: str, valid_only: bool = True):
+        """The last value of `signal` (from a frame that passed the E2E checks, by default)."""
+        track = self._track_of(signal)
+        i = track.names.index(signal)
+        with self.lock:
+            for values, ok in zip(reversed(track.values), reversed(track.valid)):
+                if values is not None and (ok or not valid_only):
+                    return values[i]
+        raise LookupError(f"{signal}: no {'valid ' if valid_only else ''}frame of {track.codec.name} seen yet")
+
+    def series(self, signal: str, t_from: float = -np.inf, t_to: float = np.inf,
+               valid_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(times, values) of `signal` in [t_from, t_to] of simulated time."""
+        track = self._track_of(signal)
+        i = track.names.index(signal)
+        with self.lock:
+            rows = [(w, v[i]) for w, v, ok in zip(track.wall, track.values, track.valid)
+                    if v is not None and (ok or not valid_only)]
+        if not rows:
+            return np.empty(0), np.empty(0)
+        wall, values = np.array(rows).T
+        t = (wall - (self.t0_wall or 0.0)) * self.time_scale
+        keep = (t >= t_from) & (t <= t_to)
+        return t[keep], values[keep]
+
+    def table(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict[str, np.ndarray]:
+        """All signals of the valid frames of `message` in [t_from, t_to], aligned: {"t": ..., name: ...}."""
+        track = self.by_name[message]
+        with self.lock:
+            rows = [(w, *v) for w, v, ok in zip(track.wall, track.values, track.valid) if v is not None and ok]
+        data = np.array(rows, dtype=float).reshape(-1, 1 + len(track.names))
+        t = (data[:, 0] - (self.t0_wall or 0.0)) * self.time_scale
+        keep = (t >= t_from) & (t <= t_to)
+        out = {"t": t[keep]}
+        out.update({name: data[keep, 1 + i] for i, name in enumerate(track.names)})
+        return out
+
+    def frames(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict:
+        """Counts of the frames of `message` in the window: total and valid (E2E), and their times."""
+        track = self.by_name[message]
+        with self.lock:
+            wall = np.array(track.wall)
+            valid = np.array(track.valid, dtype=bool)
+        t = (wall - (self.t0_wall or 0.0)) * self.time_scale if wall.size else wall
+        keep = (t >= t_from) & (t <= t_to)
+        return {"times": t[keep], "valid": valid[keep], "total": int(keep.sum()), "invalid": int((~valid[keep]).sum())}
+
+    def supervision(self, message: str) -> MessageSupervisor:
+        """The receive-side E2E bookkeeping of `message` since the view started."""
+        return self.by_name[message].supervisor
+
+    def period(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> PeriodCheck:
+        track = self.by_name[message]
+        t = self.frames(message, t_from, t_to)["times"]
+        cycle_ms = track.codec.cycle_s * 1000.0
+        if t.size < 2:
+            return PeriodCheck(message, cycle_ms, int(t.size), None, None, None)
+        periods = np.diff(np.sort(t)) * 1000.0
+        return PeriodCheck(message, cycle_ms, int(t.size), float(np.median(periods)),
+                           float(np.percentile(periods, 99)), float(periods.max()))
+
+    def wait_for(self, signal: str, condition: Callable[[float], bool] | None = None, *, above: float | None = None,
+                 below: float | None = None, equal: float | None = None, tol: float = 0.0,
+                 timeout: float = 10.0) -> tuple[float, float]:
+        """Wait (at most `timeout` simulated seconds) until a valid frame's `signal` meets the
+        condition; returns (time, value). The condition: a predicate, or above/below/equal ± tol."""
+        tests: list[tuple[str, Callable[[float], bool]]] = []
+        if condition is not None:
+            tests.append((getattr(condition, "__name__", "condition"), condition))
+        if above is not None:
+            tests.append((f"> {above:g}", lambda v: operator.gt(v, above)))
+        if below is not None:
+            tests.append((f"< {below:g}", lambda v: operator.lt(v, below)))
+        if equal is not None:
+            tests.append((f"== {equal:g} ± {tol:g}", lambda v: abs(v - equal) <= tol))
+        if not tests:
+            raise ValueError("wait_for needs a condition, above, below or equal")
+        track = self._track_of(signal)
+        i = track.names.index(signal)
+        start = len(track.values)
+        deadline = time.monotonic() + timeout / self.time_scale
+        last = None
+        with self.lock:
+            while True:
+                for k in range(start, len(track.values)):
+                    values = track.values[k]
+                    if values is None or not track.valid[k]:
+                        continue
+                    last = values[i]
+                    if all(test(last) for _, test in tests):
+                        return self.sim(track.wall[k]), last
+                start = len(track.values)
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    what = " and ".join(text for text, _ in tests)
+                    raise ConditionTimeout(f"{signal} {what} not seen within {timeout:g} s "
+                                           f"(last valid value: {last if last is not None else 'none'})")
+                self.lock.wait(min(left, 0.1))

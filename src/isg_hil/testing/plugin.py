@@ -1,0 +1,303 @@
+"""The pytest plugin of the isg-hil harness (entry point `pytest11: isg_hil`).
+
+Options (group "isg-hil harness"): `--interface/--channel` (the bus; default as `isg-hil run`:
+vcan0 if it is up, else the embedded bus the plugin starts), `--hcu-cmd` (the HCU under test as a
+command; default ours), `--hcu-external` (the HCU is already on the bus: nothing is started),
+`--time-scale`, `--dbc`, `--ecus`, `--scenarios` (default `harness/scenarios.toml`),
+`--harness-out` (where each test's trace and summary go; kept for failing tests) and
+`--keep-traces` (keep them for passing tests too).
+
+Fixture `bench`: `bench.start("scenario")` starts the plant bench on that scenario (and the HCU
+under test), waits until the HCU has answered and the cycle runs, and returns a `BenchRun` with
+the decoded bus view (`run.view`), the fault injector (`run.inject(...)`, `with run.fault(...)`)
+and the end of the run (`run.wait_done()` → summary). Mark a test with
+`@pytest.mark.requirement("REQ-ID", "what it checks")`: the summary table and a failure name it.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import time
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from isg_hil.testing.faults import Fault
+
+RESULTS_KEY = pytest.StashKey[list]()
+
+
+def pytest_addoption(parser):
+    g = parser.getgroup("isg-hil harness", "isg-hil: bus-level acceptance tests of an HCU")
+    g.addoption("--interface", default=None, help="python-can interface (default: vcan0 if up, else the embedded bus)")
+    g.addoption("--channel", default=None, help="python-can channel (e.g. vcan0)")
+    g.addoption("--hcu-cmd", default=None, metavar="COMMAND",
+                help="the HCU under test (default: ours); gets CAN_INTERFACE, CAN_CHANNEL, ISG_HIL_TIME_SCALE")
+    g.addoption("--hcu-external", action="store_true", help="the HCU is already on the bus; start none")
+    g.addoption("--time-scale", type=float, default=1.0, metavar="K",
+                help="run K times faster than wall time (1 for a real HCU; default 1)")
+    g.addoption("--dbc", type=Path, default=None, help="bus contract (default dbc/isg_hybrid.dbc)")
+    g.addoption("--ecus", type=Path, default=None, help="plant calibration directory (default ecus/)")
+    g.addoption("--scenarios", type=Path, default=None, help="scenario file (default harness/scenarios.toml)")
+    g.addoption("--requirements", type=Path, default=None,
+                help="limits of the HCU requirements (default harness/requirements.toml)")
+    g.addoption("--harness-out", type=Path, default=Path("harness-results"),
+                help="per-test traces and summaries (default harness-results/)")
+    g.addoption("--keep-traces", action="store_true", help="keep the traces of passing tests too")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "requirement(id, text): the HCU requirement a harness test checks")
+    config.stash[RESULTS_KEY] = []
+
+
+# --- the session: bus, contract, scenarios ----------------------------------------------------
+@dataclass
+class HilSession:
+    config: pytest.Config
+    bus_config: dict
+    environment: dict
+    describe: str
+    contract: object
+    scenarios: dict
+    time_scale: float
+    stack: ExitStack = field(default_factory=ExitStack)
+
+    def option(self, name):
+        return self.config.getoption(name)
+
+
+def _harness_file(config, name: str) -> Path:
+    candidates = [Path("harness") / name, Path(config.rootpath) / "harness" / name]
+    return next((p for p in candidates if p.is_file()), candidates[0])
+
+
+@pytest.fixture(scope="session")
+def requirements(pytestconfig):
+    """The limits of the requirements (`harness/requirements.toml` or `--requirements`)."""
+    from isg_hil.testing.checks import Requirements
+
+    try:
+        return Requirements.load(pytestconfig.getoption("requirements") or _harness_file(pytestconfig, "requirements.toml"))
+    except ValueError as exc:
+        pytest.exit(f"isg-hil harness: {exc}", returncode=4)
+
+
+@pytest.fixture(scope="session")
+def hil(pytestconfig):
+    """The bus and the contract every harness test of the session shares."""
+    from isg_hil.bus.codec import BusContract, ContractError
+    from isg_hil.bus.embedded import embedded_port
+    from isg_hil.bus.selection import BusSelectionError, describe
+    from isg_hil.shell.common import BenchError
+    from isg_hil.shell.run import bring_up_bus
+    from isg_hil.testing.scenarios import ScenarioError, load_scenarios
+
+    opt = pytestconfig.getoption
+    if not opt("time_scale") > 0:
+        pytest.exit(f"--time-scale must be > 0, got {opt('time_scale')}", returncode=4)
+    stack = ExitStack()
+    try:
+        contract = BusContract(opt("dbc"))
+        scenarios = load_scenarios(opt("scenarios") or _harness_file(pytestconfig, "scenarios.toml"))
+        # an external HCU joins the embedded bus on its well-known port; ours get a free one
+        handle = bring_up_bus(stack, opt("interface"), opt("channel"), embedded_port() if opt("hcu_external") else 0)
+    except (ContractError, ScenarioError, BusSelectionError, BenchError) as exc:
+        stack.close()
+        pytest.exit(f"isg-hil harness: {exc}", returncode=4)
+    session = HilSession(pytestconfig, handle.config, handle.environment, describe(handle.config), contract,
+                         scenarios, opt("time_scale"), stack)
+    yield session
+    stack.close()
+
+
+# --- one bench per test -----------------------------------------------------------------------
+class BenchRun:
+    """A running scenario: the bus view, the faults, the bench's summary at the end."""
+
+    def __init__(self, name, process, view, hcu, out: Path):
+        self.scenario = name
+        self.process, self.view, self.hcu, self.out = process, view, hcu, out
+        self.summary: dict | None = None
+
+    @property
+    def trace(self) -> Path:
+        return self.out / "trace.log"
+
+    @property
+    def contract(self):
+        return self.view.contract
+
+    def now(self) -> float:
+        return self.process.now()
+
+    def sleep(self, seconds: float) -> None:
+        """Let `seconds` of simulated time pass."""
+        self.process.sleep(seconds)
+
+    def inject(self, kind: str, message: str | None = None, **params):
+        """Switch a fault on (see `isg_hil.testing.faults`); returns its handle (`.on_s`)."""
+        return self.process.inject(Fault(kind, message, **params))
+
+    def clear(self, handle):
+        """Switch a fault off; the handle gets `.off_s` and `.frames_affected`."""
+        return self.process.clear(handle)
+
+    @contextmanager
+    def fault(self, kind: str, message: str | None = None, **params):
+        handle = self.inject(kind, message, **params)
+        try:
+            yield handle
+        finally:
+            if not self.process.finished:
+                self.clear(handle)
+
+    def wait_done(self) -> dict:
+        """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
+        duration = self.process.params.scenario.duration_s
+        self.summary = self.process.wait_done(duration / self.process.time_scale + 60.0)
+        return self.summary
+
+    def stop(self) -> dict | None:
+        if self.summary is None:
+            self.summary = self.process.stop()
+        return self.summary
+
+
+class HarnessBench:
+    """What the `bench` fixture gives a test: `start(scenario)`."""
+
+    def __init__(self, hil: HilSession, out: Path):
+        self.hil, self.out = hil, out
+        self.runs: list[BenchRun] = []
+        self.stack = ExitStack()
+
+    def start(self, scenario: str, soc: float | None = None) -> BenchRun:
+        import dataclasses
+
+        import can
+
+        from isg_hil.bus.selection import open_bus
+        from isg_hil.shell.run import HcuProcess, hcu_command, our_hcu_command
+        from isg_hil.testing.bench import START_MARGIN_S, BenchParams, BenchProcess, BenchStartError
+        from isg_hil.testing.busview import BusView
+
+        hil = self.hil
+        if scenario not in hil.scenarios:
+            raise KeyError(f"no scenario {scenario!r} (known: {', '.join(sorted(hil.scenarios))})")
+        sc = hil.scenarios[scenario]
+        if soc is not None:
+            sc = dataclasses.replace(sc, soc=soc)
+        out = self.out / (scenario if not any(r.scenario == scenario for r in self.runs) else f"{scenario}-{len(self.runs)}")
+        out.mkdir(parents=True, exist_ok=True)
+        scale = hil.time_scale
+        view_bus = open_bus(hil.bus_config)
+        self.stack.callback(_shutdown, view_bus)
+        view = BusView(view_bus, hil.contract, scale)
+        self.stack.callback(view.close)
+        params = BenchParams(hil.bus_config, hil.option("dbc"), hil.option("ecus"), sc, scale, out)
+        process = BenchProcess(params)
+        self.stack.callback(process.stop)
+        hcu = None
+        if not hil.option("hcu_external"):
+            command = hcu_command(hil.option("hcu_cmd"), our_hcu_command("torquesplit", "reg3", scale,
+                                                                          hil.option("dbc"), hil.option("ecus")))
+            hcu = HcuProcess(command, {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale)}, out / "hcu.log")
+            self.stack.callback(hcu.stop)
+        try:
+            process.wait_started(params.hcu_wait_s + START_MARGIN_S, hcu.died if hcu else lambda: None)
+        except BenchStartError as exc:
+            pytest.fail(f"scenario {scenario}: {exc} (HCU log: {out / 'hcu.log'})", pytrace=False)
+        view.t0_wall = process.started_wall
+        run = BenchRun(scenario, process, view, hcu, out)
+        self.runs.append(run)
+        return run
+
+    def close(self) -> None:
+        for run in self.runs:
+            run.stop()
+        self.stack.close()
+
+
+def _shutdown(bus) -> None:
+    try:
+        bus.shutdown()
+    except Exception:  # the embedded bus may already be gone at the end of the session
+        import can
+
+        can.BusABC.shutdown(bus)
+
+
+def _test_dir(root: Path, nodeid: str) -> Path:
+    return root / re.sub(r"[^A-Za-z0-9_.-]+", "_", nodeid.split("::", 1)[-1]).strip("_")
+
+
+@pytest.fixture
+def bench(hil, request):
+    """Start plant benches on scenarios for this test; everything is stopped at its end."""
+    out = _test_dir(Path(hil.option("harness_out")), request.node.nodeid)
+    if out.exists():
+        shutil.rmtree(out)
+    harness = HarnessBench(hil, out)
+    request.node.stash[BENCH_KEY] = harness
+    started = time.monotonic()
+    yield harness
+    harness.close()
+    report = getattr(request.node, "_isg_hil_call_report", None)
+    failed = report is not None and report.failed
+    traces = [str(r.trace) for r in harness.runs]
+    marker = request.node.get_closest_marker("requirement")
+    request.config.stash[RESULTS_KEY].append({
+        "test": request.node.name, "requirement": marker.args[0] if marker and marker.args else "",
+        "text": marker.args[1] if marker and len(marker.args) > 1 else "",
+        "scenarios": ", ".join(r.scenario for r in harness.runs),
+        "outcome": "failed" if failed else ("passed" if report is not None and report.passed else "error"),
+        "seconds": time.monotonic() - started, "traces": traces if failed else []})
+    if not failed and not hil.option("keep_traces") and out.exists():
+        shutil.rmtree(out, ignore_errors=True)
+
+
+BENCH_KEY = pytest.StashKey[HarnessBench]()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if report.when != "call":
+        return
+    item._isg_hil_call_report = report
+    harness = item.stash.get(BENCH_KEY, None)
+    if harness is None:
+        return
+    marker = item.get_closest_marker("requirement")
+    if marker and marker.args:
+        item.user_properties.append(("requirement", marker.args[0]))
+    for run in harness.runs:
+        item.user_properties.append(("trace", str(run.trace)))
+    if report.failed:
+        what = f"requirement {marker.args[0]} ({marker.args[1]})" if marker and len(marker.args) > 1 else item.name
+        traces = ", ".join(str(r.trace) for r in harness.runs) or "none"
+        report.sections.append(("isg-hil", f"broken: {what}\ntrace kept: {traces}"))
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    results = config.stash.get(RESULTS_KEY, [])
+    if not results:
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="isg-hil harness: HCU requirements")
+    for col in ("requirement", "test", "scenario", "result", "s", "trace kept"):
+        table.add_column(col, justify="right" if col == "s" else "left", overflow="fold")
+    style = {"passed": "green", "failed": "bold red", "error": "yellow"}
+    for r in results:
+        table.add_row(r["requirement"], r["test"], r["scenarios"], f"[{style[r['outcome']]}]{r['outcome']}[/]",
+                      f"{r['seconds']:.1f}", "\n".join(r["traces"]))
+    console = Console(file=terminalreporter._tw._file if hasattr(terminalreporter._tw, "_file") else None,
+                      width=max(100, terminalreporter._tw.fullwidth))
+    console.print(table)

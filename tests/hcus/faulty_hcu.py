@@ -1,0 +1,93 @@
+"""Deliberately faulty HCUs: our HCU with one requirement broken, for testing the harness.
+
+    python tests/hcus/faulty_hcu.py --fault NAME
+
+joins the bus given by python-can's environment (CAN_INTERFACE, CAN_CHANNEL, as `isg-hil run
+--hcu-cmd` and the harness pass it) at the time scale in ISG_HIL_TIME_SCALE, and is otherwise
+a normal HCU. NAME:
+
+- ignore_soc_window: the strategy never sees the real SoC (it plans as if the SoC sat in the
+  middle of its window), so it drains or overcharges the battery;
+- frozen_counter: the alive counter of every command message never moves;
+- bad_crc: every third command frame carries a wrong CRC;
+- regen_from_pedal_travel: under REG3, the regenerative torque with the brake switch on grows
+  with the brake pedal travel (as REG1 would), instead of depending on engine speed only;
+- slow_cycle: the command frames leave every 15 ms instead of every 10 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from isg_hil import config, sim
+from isg_hil.bus.codec import BusContract
+from isg_hil.shell.common import StopFlag
+from isg_hil.shell.hcu import BusLost, HcuNode
+from isg_hil.shell.run import join_bus
+from isg_hil.signals import IsgMode
+
+FAULTS = ("ignore_soc_window", "frozen_counter", "bad_crc", "regen_from_pedal_travel", "slow_cycle")
+
+
+class FaultyStrategy:
+    def __init__(self, strategy, fault: str, soc_mid: float):
+        self.strategy, self.fault, self.soc_mid = strategy, fault, soc_mid
+        self.regen_mode = strategy.regen_mode
+
+    def step(self, status):
+        if self.fault == "ignore_soc_window":
+            real = status.soc
+            status.soc = self.soc_mid
+            cmd = self.strategy.step(status)
+            status.soc = real
+            return cmd
+        cmd = self.strategy.step(status)
+        if self.fault == "regen_from_pedal_travel" and status.brake_switch and cmd.isg_mode == IsgMode.REGEN:
+            cmd.isg_torque_request *= min(2.5, status.brake_pedal / 0.1)
+            cmd.isg_torque_request = max(cmd.isg_torque_request, -status.isg_generator_limit)
+        return cmd
+
+
+class FaultyNode(HcuNode):
+    fault = ""
+
+    def command_frame(self, codec, cmd):
+        msg = super().command_frame(codec, cmd)
+        if self.fault == "frozen_counter":
+            self.counters[codec.frame_id] -= 1
+        elif self.fault == "bad_crc" and self.counters[codec.frame_id] % 3 == 0:
+            msg.data[0] ^= 0xFF
+        return msg
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--fault", required=True, choices=FAULTS)
+    args = p.parse_args()
+    stop = StopFlag().install()
+    time_scale = float(os.environ.get("ISG_HIL_TIME_SCALE", "1"))
+    cal = config.load_calibration(None)
+    opts = sim.RunOptions()
+    soc = cal.hcu.soc
+    strategy = FaultyStrategy(sim.build_hcu(cal, opts), args.fault, 0.5 * (soc.low + soc.high))
+    bus, _ = join_bus(None, None)
+    node = FaultyNode(bus, BusContract(None), strategy, opts.cycle_s, time_scale, stop=stop)
+    node.fault = args.fault
+    print(f"faulty hcu ({args.fault}) at time scale {time_scale:g}", file=sys.stderr, flush=True)
+    try:
+        node.run(period_s=0.015 if args.fault == "slow_cycle" else None)
+    except BusLost as exc:
+        print(f"faulty hcu: {exc}", file=sys.stderr)
+    finally:
+        try:
+            bus.shutdown()
+        except Exception:
+            pass
+        print(node.report(), file=sys.stderr, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
