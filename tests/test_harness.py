@@ -1,0 +1,64 @@
+"""The harness judges an HCU: each deliberately faulty HCU fails the requirement it breaks.
+
+Each case runs the harness test of that requirement (`pytest harness/...`) against
+`tests/hcus/faulty_hcu.py --fault NAME` and checks that it fails, that the failure names the
+requirement, that the JUnit report says so and that the failing test's trace was kept.
+"""
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
+SCALE = "4"       # time scale of these nested harness runs (two pytest processes share the 2 cores)
+
+CASES = {
+    "ignore_soc_window": ("harness/test_soc.py::test_soc_stays_inside_its_window[soc_low]", "REQ-SOC-1", "SoC fell to"),
+    "frozen_counter": ("harness/test_commands.py::test_command_frames_carry_valid_crcs_and_counters", "REQ-COM-2",
+                       "repeated counter"),
+    "bad_crc": ("harness/test_commands.py::test_command_frames_carry_valid_crcs_and_counters", "REQ-COM-2",
+                "wrong CRC"),
+    "regen_from_pedal_travel": ("harness/test_regen.py::test_reg3_regenerative_torque_does_not_depend_on_brake_pedal_travel",
+                                "REQ-REG-1", "brake travel"),
+    "slow_cycle": ("harness/test_commands.py::test_command_periods_match_the_dbc", "REQ-COM-1", "is off by more than"),
+}
+
+
+def run_harness(tmp_path, selection, hcu_cmd):
+    junit = tmp_path / "junit.xml"
+    out = tmp_path / "results"
+    selections = [selection] if isinstance(selection, str) else list(selection)
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selections, "--time-scale", SCALE,
+               "--harness-out", str(out), "--junitxml", str(junit)]
+    if hcu_cmd:
+        command += ["--hcu-cmd", hcu_cmd]
+    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    return proc, junit, out
+
+
+@pytest.mark.parametrize("fault", sorted(CASES))
+def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
+    selection, requirement, words = CASES[fault]
+    proc, junit, out = run_harness(tmp_path, selection, f"{sys.executable} {FAULTY} --fault {fault}")
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 1, output[-3000:]
+    assert f"{requirement}:" in output and words in output, output[-3000:]
+    assert f"broken: requirement {requirement}" in output
+    cases = ET.parse(junit).getroot().iter("testcase")
+    failures = [f.get("message", "") for case in cases for f in case.iter("failure")]
+    assert failures and all(requirement in m for m in failures), failures
+    traces = list(out.rglob("trace.log"))
+    assert traces and all(t.stat().st_size > 0 for t in traces)
+    assert f"trace kept: {traces[0]}" in output                      # the failure names the file
+
+
+def test_our_hcu_passes_the_same_requirements(tmp_path):
+    """The same selection passes against our HCU, so each failure above is the fault's."""
+    selections = sorted({selection for selection, _, _ in CASES.values()})
+    proc, junit, out = run_harness(tmp_path, selections, None)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+    assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
