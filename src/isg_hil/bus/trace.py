@@ -8,6 +8,8 @@ the last fraction of a second unwritten, never a corrupt complete line.
 
 from __future__ import annotations
 
+import io
+import struct
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -53,26 +55,56 @@ class TraceWriter:
         self.writer.stop()
 
 
-def read_trace(path: Path):
-    """Iterate the frames of a trace in any format python-can reads (by extension)."""
+def read_trace(path: Path, warn=None):
+    """Iterate the frames of a trace in any format python-can reads (by extension).
+
+    A candump log whose last line was cut short (its writer was killed) yields every complete
+    line and reports the cut through `warn(text)`; a line that is not a candump line is a
+    `TraceError` naming its line number.
+    """
     path = Path(path)
     if not path.is_file():
         raise TraceError(f"{path}: no such trace file")
+    if path.suffix == ".log":
+        yield from _read_candump(path, warn)
+        return
     try:
         reader = can.LogReader(path)
     except ValueError as exc:
         raise TraceError(f"{path}: {exc}") from None
     try:
         yield from reader
-    except (ValueError, IndexError, KeyError) as exc:
+    except (ValueError, IndexError, KeyError, struct.error, EOFError) as exc:
         raise TraceError(f"{path}: corrupt trace: {exc}") from None
     finally:
         reader.stop()
 
 
-def decode_frames(path: Path, contract: BusContract):
+def _read_candump(path: Path, warn):
+    try:
+        text = path.read_text(encoding="ascii")
+    except UnicodeDecodeError as exc:
+        raise TraceError(f"{path}: not a candump log (byte {exc.start} is not ASCII)") from None
+    lines = text.splitlines(keepends=True)
+    if lines and not lines[-1].endswith("\n"):
+        if warn is not None:
+            warn(f"{path}: the last line ({len(lines)}) is cut short (was the writer killed?); it is ignored")
+        lines.pop()
+    numbered = [(i + 1, line) for i, line in enumerate(lines) if line.strip()]
+    reader = can.CanutilsLogReader(io.StringIO("".join(line for _, line in numbered)))
+    count = 0
+    try:
+        for msg in reader:
+            count += 1
+            yield msg
+    except (ValueError, IndexError, KeyError) as exc:
+        number, line = numbered[min(count, len(numbered) - 1)]
+        raise TraceError(f"{path}: line {number} is not a candump -L line ({exc}): {line.strip()[:60]!r}") from None
+
+
+def decode_frames(path: Path, contract: BusContract, warn=None):
     """(timestamp, message name, decoded signals) per frame; unknown IDs give name None."""
-    for msg in read_trace(path):
+    for msg in read_trace(path, warn):
         codec = contract.by_id.get(msg.arbitration_id)
         if codec is None:
             yield msg.timestamp, None, {"id": f"0x{msg.arbitration_id:03X}", "data": msg.data.hex()}
@@ -83,11 +115,11 @@ def decode_frames(path: Path, contract: BusContract):
             yield msg.timestamp, codec.name, {"error": f"undecodable ({len(msg.data)} bytes): {exc}"}
 
 
-def trace_stats(path: Path, contract: BusContract) -> dict:
+def trace_stats(path: Path, contract: BusContract, warn=None) -> dict:
     """Per message: frame count, median and p99 period (s), the DBC cycle time, CRC errors."""
     stamps: dict[str, list[float]] = defaultdict(list)
     crc_errors: dict[str, int] = defaultdict(int)
-    for msg in read_trace(path):
+    for msg in read_trace(path, warn):
         codec = contract.by_id.get(msg.arbitration_id)
         name = codec.name if codec else f"0x{msg.arbitration_id:03X}"
         stamps[name].append(msg.timestamp)

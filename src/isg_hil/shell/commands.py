@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from contextlib import ExitStack
 from pathlib import Path
 
 import can
+
+from isg_hil.hcu import REGEN_MODES, VARIANTS
 
 from isg_hil import config, metrics, sim
 from isg_hil.bus.codec import BusContract
@@ -40,6 +43,10 @@ def add_bench_options(p: argparse.ArgumentParser, seconds_type) -> None:
     p.add_argument("--no-ui", action="store_true", help="no live view; one line per phase on stderr")
 
 
+
+
+def _warn(text: str) -> None:
+    print(f"isg-hil: warning: {text}", file=sys.stderr, flush=True)
 
 
 def _say(args, text: str) -> None:
@@ -134,11 +141,11 @@ def cmd_hcu(args) -> int:
 def cmd_trace(args) -> int:
     contract = BusContract(args.dbc)
     if args.trace_command == "decode":
-        for t, name, signals in decode_frames(args.file, contract):
+        for t, name, signals in decode_frames(args.file, contract, _warn):
             text = " ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in signals.items())
             print(f"{t:.6f} {name or 'unknown'} {text}")
         return 0
-    stats = trace_stats(args.file, contract)
+    stats = trace_stats(args.file, contract, _warn)
     if args.json:
         print(json.dumps(stats, indent=2))
         return 0
@@ -154,6 +161,84 @@ def cmd_trace(args) -> int:
                       ms(s["cycle_time_s"]), str(s["crc_errors"]))
     Console().print(table)
     return 0
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a share in [0, 1), got {text!r}")
+    return value
+
+
+def _tolerance(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        tol = float(value)
+    except ValueError:
+        tol = -1.0
+    if not sep or not name or tol < 0:
+        raise argparse.ArgumentTypeError(f"expected SIGNAL=TOLERANCE (>= 0), got {text!r}")
+    return name, tol
+
+
+def _recorded_time_scale(trace: Path) -> float:
+    """The time scale of the run that wrote `trace` (its summary.json), else 1."""
+    try:
+        return float(json.loads((trace.parent / "summary.json").read_text())["bus"]["time_scale"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 1.0
+
+
+def cmd_replay(args) -> int:
+    """Feed a trace's plant-side frames to an HCU; compare its commands with the recorded ones."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from isg_hil.shell.replay import compare, from_hcu_start, load_frames, replay
+
+    contract = BusContract(args.dbc)
+    status, recorded = load_frames(args.trace, contract, _warn)
+    known = {b.signal for c in contract.commands for b in c.bindings}
+    unknown = sorted(set(dict(args.tol)) - known)
+    if unknown:
+        raise BenchError(f"--tol: {unknown[0]} is not a command signal of {contract.path}")
+    out = args.out or args.trace.parent
+    scale = args.time_scale or _recorded_time_scale(args.trace)
+    longest_cycle = max(c.cycle_s for c in contract.status)
+    status, recorded = from_hcu_start(status, recorded, (longest_cycle + 0.01) / scale)
+    stop = StopFlag().install()
+    with ExitStack() as stack:
+        handle = bring_up_bus(stack, args.interface, args.channel, 0)
+        bus = open_bus(handle.config)
+        stack.callback(bus.shutdown)
+        command = hcu_command(args.hcu_cmd, our_hcu_command(args.variant, args.regen, scale, args.dbc, None))
+        hcu = HcuProcess(command, {**handle.environment, "ISG_HIL_TIME_SCALE": repr(scale)},
+                         Path(out) / "replay-hcu.log")
+        stack.callback(hcu.stop)
+        time.sleep(0.5)                       # let the HCU join before the first frame
+        _say(args, f"replaying {len(status)} status frames of {args.trace} ({status[-1][0]:.1f} s wall, "
+                   f"recorded at time scale {scale:g}) to HCU pid {hcu.pid}")
+        replayed = replay(bus, status, stop, hcu.died)
+    diffs = compare(contract, recorded, replayed, scale, args.skip, args.slack, dict(args.tol), args.allow)
+    failed = [d for d in diffs if not d.ok]
+    if args.json:
+        print(json.dumps([d.__dict__ | {"ok": d.ok} for d in diffs], indent=2))
+    else:
+        table = Table(title=f"replay of {args.trace}: {len(failed)} of {len(diffs)} signals differ")
+        for col in ("message", "signal", "compared", "mismatched", "worst", "tolerance", "first mismatch s"):
+            table.add_column(col, justify="left" if col in ("message", "signal") else "right")
+        for d in diffs:
+            style = "red" if not d.ok else ""
+            table.add_row(d.message, d.signal, str(d.compared), f"[{style}]{d.mismatched}[/]" if style else str(d.mismatched),
+                          f"{d.worst:.4g}", f"{d.tolerance:.4g}",
+                          "-" if d.first_mismatch_s is None else f"{d.first_mismatch_s:.2f}")
+        Console().print(table)
+    if not any(d.compared for d in diffs):
+        raise BenchError("the HCU sent no command frames during the replay (see replay-hcu.log)")
+    return 130 if stop else (1 if failed else 0)
 
 
 def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
@@ -172,7 +257,6 @@ def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
 
     p = sub.add_parser("hcu", help="our HCU strategy as its own process on a bus")
     add_bus_options(p, positive_float)
-    from isg_hil.hcu import REGEN_MODES, VARIANTS
 
     p.add_argument("--regen", default="reg3", choices=REGEN_MODES)
     p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS))
@@ -187,4 +271,20 @@ def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
         q.add_argument("--dbc", type=Path, default=None)
         if name == "stats":
             q.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    return {"plant": cmd_plant, "run": cmd_run, "hcu": cmd_hcu, "trace": cmd_trace}
+    p = sub.add_parser("replay", help="feed a trace's plant-side frames to an HCU and compare its commands")
+    p.add_argument("trace", type=Path, help="a recorded trace (candump -L, ASC, BLF, ...)")
+    add_bus_options(p, positive_float)
+    p.set_defaults(time_scale=None)      # default: the time scale in the trace's summary.json, else 1
+    p.add_argument("--hcu-cmd", default=None, metavar="COMMAND", help="the HCU to replay to (default ours)")
+    p.add_argument("--regen", default="reg3", choices=REGEN_MODES, help="our HCU's regeneration (default reg3)")
+    p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS))
+    p.add_argument("--tol", type=_tolerance, action="append", default=[], metavar="SIGNAL=TOL",
+                   help="tolerance of one command signal in DBC units (default: two resolution steps)")
+    p.add_argument("--slack", type=positive_float, default=1.5, metavar="CYCLES",
+                   help="time slack of a match in message cycles (default 1.5)")
+    p.add_argument("--allow", type=_share, default=0.0, metavar="SHARE",
+                   help="accept a signal with at most this share of mismatched frames (default 0)")
+    p.add_argument("--skip", type=seconds, default=1.0, metavar="S", help="do not compare the first S seconds (default 1)")
+    p.add_argument("--out", type=Path, default=None, help="where replay-hcu.log goes (default: next to the trace)")
+    p.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    return {"plant": cmd_plant, "run": cmd_run, "hcu": cmd_hcu, "trace": cmd_trace, "replay": cmd_replay}
