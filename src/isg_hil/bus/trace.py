@@ -70,8 +70,8 @@ def read_trace(path: Path, warn=None):
         return
     try:
         reader = can.LogReader(path)
-    except ValueError as exc:
-        raise TraceError(f"{path}: {exc}") from None
+    except (ValueError, struct.error, EOFError, OSError) as exc:     # e.g. a BLF file with a bad header
+        raise TraceError(f"{path}: not a readable {path.suffix} trace: {exc}") from None
     try:
         yield from reader
     except (ValueError, IndexError, KeyError, struct.error, EOFError) as exc:
