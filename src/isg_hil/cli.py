@@ -67,6 +67,12 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory (default: the repository's ecus/)")
 
 
+def cmd_bench(args) -> int:
+    from isg_hil import bench
+
+    return bench.main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="isg-hil", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -80,7 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", type=Path, default=None, help="figure directory (default: the run directory)")
     p.add_argument("--format", action="append", choices=("png", "svg"), help="figure format (default png)")
-    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot,
+    p = sub.add_parser("bench", help="benchmarks: our figures next to baselines measured in the same run")
+    p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
+    p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
+    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "bench": cmd_bench,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
     return parser
 

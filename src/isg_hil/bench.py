@@ -1,0 +1,249 @@
+"""`isg-hil bench`: measured figures, each next to a baseline measured in the same run.
+
+| key | what | baseline |
+|---|---|---|
+| offline_realtime_factor | simulated s per wall s, offline closed loop, dt = 1 ms, one core | the same loop: no fast core exists yet, so the ratio is 1 by construction and says so |
+| batch_vehicle_seconds_per_s, batch_n | N variants (initial SoC) run one after another | one variant |
+| rt_jitter_us_p99, rt_deadline_misses | lateness of a 1 ms DeadlineClock loop (sleep then spin) | rt_naive_jitter_us_p99: `time.sleep(dt)` |
+| bus_frames_per_s | encode+send and receive+decode through the embedded bus | raw send+receive without the codec |
+| hcu_roundtrip_us_p50/p99 | a status frame out -> our HCU's next command frame back, embedded bus, 1x | - (it includes the phase of the HCU's own 10 ms cycle; bus_latency_us_* is the one-way frame latency) |
+| codec_encode_us, codec_decode_us | per frame, all 14 messages; ours clamps, counts and computes the E2E CRC | cantools strict encode (no CRC) / plain decode |
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _percentiles(values_s, scale=1e6):
+    a = np.asarray(values_s) * scale
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max())
+
+
+def bench_offline(seconds: float) -> dict:
+    from isg_hil import config, sim
+    from isg_hil.cycles import load_cycle
+
+    cal = config.load_calibration()
+    cycle = load_cycle("nedc", 0.01, 1, 0.0, seconds)
+    result = sim.run(cycle, cal, sim.RunOptions())
+    factor = cycle.duration_s / result.wall_s
+    return {"offline_realtime_factor": factor, "offline_baseline_realtime_factor": factor,
+            "offline_note": "one implementation so far: the baseline is the same loop (no fast core yet)"}
+
+
+def bench_batch(n: int, seconds: float) -> dict:
+    from isg_hil import config, sim
+    from isg_hil.cycles import load_cycle
+
+    cal = config.load_calibration()
+    cycle = load_cycle("nedc", 0.01, 1, 0.0, seconds)
+    started = time.perf_counter()
+    for soc in np.linspace(0.45, 0.65, n):
+        sim.run(cycle, cal, sim.RunOptions(soc_initial=float(soc)))
+    wall = time.perf_counter() - started
+    return {"batch_vehicle_seconds_per_s": n * cycle.duration_s / wall, "batch_n": n,
+            "batch_note": "variants run one after another (no vectorised sweep yet)"}
+
+
+def bench_realtime(seconds: float, period_s: float = 0.001) -> dict:
+    from isg_hil.realtime import DeadlineClock
+    from isg_hil.realtime.loop import try_realtime_priority
+
+    features = try_realtime_priority()
+    steps = int(seconds / period_s)
+    clock = DeadlineClock(period_s, capacity=steps + 1)
+    clock.features = features
+    clock.start()
+    for _ in range(steps):
+        clock.wait_next()
+    ours = clock.stats()
+    # the naive loop: sleep one period after the previous step; its lateness is each step's start
+    # against one period after the previous one (its drift is not even counted)
+    starts = []
+    t_prev = time.perf_counter()
+    for _ in range(steps):
+        time.sleep(period_s)
+        now = time.perf_counter()
+        starts.append(now - t_prev - period_s)
+        t_prev = now
+    _, naive_p99, _ = _percentiles(starts)
+    return {"rt_jitter_us_p99": ours.jitter_us_p99, "rt_jitter_us_p50": ours.jitter_us_p50,
+            "rt_jitter_us_max": ours.jitter_us_max, "rt_deadline_misses": ours.deadline_misses,
+            "rt_naive_jitter_us_p99": naive_p99, "rt_steps": steps, "rt_period_us": period_s * 1e6,
+            "rt_features": ours.realtime_features}
+
+
+def bench_bus(frames: int) -> dict:
+    import can
+
+    from isg_hil.bus.codec import BusContract
+    from isg_hil.bus.embedded import start_embedded_bus
+    from isg_hil.signals import HcuCommands, VehicleStatus
+
+    contract = BusContract()
+    codecs = contract.status + contract.commands
+    sources = [VehicleStatus() if c.sender != "HCU" else HcuCommands() for c in codecs]
+    with start_embedded_bus(0) as server:
+        tx, rx = can.Bus(**server.config), can.Bus(**server.config)
+        try:
+            time.sleep(0.2)
+
+            def run(with_codec: bool) -> float:
+                started = time.perf_counter()
+                for i in range(frames):
+                    k = i % len(codecs)
+                    payload = codecs[k].encode(sources[k], i) if with_codec else b"\0" * 8
+                    tx.send(can.Message(arbitration_id=codecs[k].frame_id, data=payload, is_extended_id=False))
+                got = 0
+                target = contract.status_defaults(), contract.command_defaults()
+                while got < frames:
+                    msg = rx.recv(2.0)
+                    if msg is None:
+                        raise RuntimeError(f"embedded bus lost frames: {got} of {frames}")
+                    if with_codec:
+                        codec = contract.by_id[msg.arbitration_id]
+                        codec.decode_into(bytes(msg.data), target[1] if codec.sender == "HCU" else target[0])
+                    got += 1
+                return frames / (time.perf_counter() - started)
+
+            raw = run(False)
+            ours = run(True)
+        finally:
+            tx.shutdown()
+            rx.shutdown()
+    return {"bus_frames_per_s": ours, "bus_raw_frames_per_s": raw}
+
+
+def bench_roundtrip(seconds: float) -> dict:
+    import can
+
+    from isg_hil.bus.codec import BusContract
+    from isg_hil.bus.embedded import start_embedded_bus
+    from isg_hil.shell.run import HcuProcess, our_hcu_command
+
+    contract = BusContract()
+    status = contract.status_defaults()
+    command_ids = {c.frame_id for c in contract.commands}
+    trip, latency = [], []
+    with start_embedded_bus(0) as server:
+        bus = can.Bus(**server.config)
+        log = Path(".bench-hcu.log")
+        hcu = HcuProcess(our_hcu_command("torquesplit", "reg3", 1.0, None, None), server.environment(), log)
+        try:
+            k, sent_at = 0, None
+            start = time.perf_counter()
+            end = time.monotonic() + seconds + 3.0
+            while time.monotonic() < end:
+                due = start + k * 0.01
+                while (left := due - time.perf_counter()) > 0:      # receive until the next send is due
+                    msg = bus.recv(left)
+                    if msg is None or msg.arbitration_id not in command_ids or k <= 300:
+                        continue
+                    latency.append(time.time() - msg.timestamp)
+                    if sent_at is not None:
+                        trip.append(time.perf_counter() - sent_at)
+                        sent_at = None
+                for codec in contract.status:
+                    if k % int(round(codec.cycle_s / 0.01)) == 0:
+                        bus.send(can.Message(arbitration_id=codec.frame_id, data=codec.encode(status, k),
+                                             is_extended_id=False))
+                if sent_at is None:
+                    sent_at = time.perf_counter()
+                k += 1
+        finally:
+            hcu.stop()
+            bus.shutdown()
+            log.unlink(missing_ok=True)
+    if not trip:
+        raise RuntimeError("the HCU never answered")
+    p50, p99, _ = _percentiles(trip)
+    l50, l99, _ = _percentiles(latency)
+    return {"hcu_roundtrip_us_p50": p50, "hcu_roundtrip_us_p99": p99, "hcu_roundtrip_samples": len(trip),
+            "bus_latency_us_p50": l50, "bus_latency_us_p99": l99}
+
+
+def bench_codec(repeats: int) -> dict:
+    from isg_hil.bus.codec import BusContract
+    from isg_hil.signals import HcuCommands, VehicleStatus
+
+    contract = BusContract()
+    codecs = contract.status + contract.commands
+    sources = [VehicleStatus() if c.sender != "HCU" else HcuCommands() for c in codecs]
+    payloads = [c.encode(s, 1) for c, s in zip(codecs, sources)]
+
+    def per_frame(fn) -> float:
+        best = []
+        for _ in range(5):
+            started = time.perf_counter()
+            for _ in range(repeats):
+                for i in range(len(codecs)):
+                    fn(i)
+            best.append((time.perf_counter() - started) / (repeats * len(codecs)))
+        return min(best) * 1e6
+
+    raw = [c.message.decode(p, decode_choices=False) for c, p in zip(codecs, payloads)]
+    return {
+        "codec_encode_us": per_frame(lambda i: codecs[i].encode(sources[i], 3)),
+        "codec_decode_us": per_frame(lambda i: codecs[i].decode_into(payloads[i], sources[i])),
+        "codec_baseline_strict_encode_us": per_frame(lambda i: codecs[i].message.encode(raw[i], strict=True)),
+        "codec_baseline_decode_us": per_frame(lambda i: codecs[i].message.decode(payloads[i])),
+    }
+
+
+def run_all(quick: bool) -> dict:
+    figures = {"machine": f"{platform.node()} {platform.machine()} {platform.python_version()}",
+               "quick": quick, "date": time.strftime("%Y-%m-%d %H:%M")}
+    figures.update(bench_codec(200 if quick else 2000))
+    figures.update(bench_bus(20_000 if quick else 100_000))
+    figures.update(bench_realtime(5.0 if quick else 60.0))
+    figures.update(bench_roundtrip(5.0 if quick else 30.0))
+    figures.update(bench_offline(60.0 if quick else 1180.0))
+    figures.update(bench_batch(4 if quick else 20, 10.0 if quick else 60.0))
+    return figures
+
+
+ROWS = [
+    ("offline closed loop, realtime factor", "offline_realtime_factor", "offline_baseline_realtime_factor", "x"),
+    ("batch, vehicle s per wall s", "batch_vehicle_seconds_per_s", None, ""),
+    ("loop lateness p99 (1 ms)", "rt_jitter_us_p99", "rt_naive_jitter_us_p99", "us"),
+    ("bus frames/s (codec + embedded bus)", "bus_frames_per_s", "bus_raw_frames_per_s", ""),
+    ("HCU round trip p50", "hcu_roundtrip_us_p50", None, "us"),
+    ("HCU round trip p99", "hcu_roundtrip_us_p99", None, "us"),
+    ("HCU frame latency on the bus p50", "bus_latency_us_p50", None, "us"),
+    ("HCU frame latency on the bus p99", "bus_latency_us_p99", None, "us"),
+    ("encode per frame", "codec_encode_us", "codec_baseline_strict_encode_us", "us"),
+    ("decode per frame", "codec_decode_us", "codec_baseline_decode_us", "us"),
+]
+
+
+def print_table(figures: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"isg-hil bench ({'quick' if figures['quick'] else 'full'}) on {figures['machine']}")
+    for col in ("figure", "ours", "baseline", "ours / baseline"):
+        table.add_column(col, justify="left" if col == "figure" else "right")
+    for name, key, base, unit in ROWS:
+        ours = figures[key]
+        b = figures.get(base) if base else None
+        table.add_row(name, f"{ours:,.1f} {unit}", "-" if b is None else f"{b:,.1f} {unit}",
+                      "-" if not b else f"{ours / b:.2f}")
+    Console().print(table)
+    print(f"deadline misses: {figures['rt_deadline_misses']} of {figures['rt_steps']} steps; "
+          f"in effect: {', '.join(figures['rt_features'])}; batch N = {figures['batch_n']}")
+    print(f"note: {figures['offline_note']}; {figures['batch_note']}")
+
+
+def main(args) -> int:
+    figures = run_all(args.quick)
+    print_table(figures)
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")
+    return 0
