@@ -82,9 +82,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<timestamp>)")
     p.add_argument("--quiet", action="store_true", help="print only the run directory")
 
-    p = sub.add_parser("plot", help="draw the figures of a run directory")
-    p.add_argument("run_dir", type=Path)
+    p = sub.add_parser("plot", help="draw the figures of a run directory or of a trace")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR_OR_TRACE")
     p.add_argument("--out", type=Path, default=None, help="figure directory (default: the run directory)")
+    p.add_argument("--baseline", type=Path, default=None, metavar="RUN_DIR_OR_TRACE",
+                   help="a run to compare in the operating-point figure (e.g. --variant base13)")
+    p.add_argument("--time-scale", type=_positive_float, default=None, metavar="K",
+                   help="time scale a trace was recorded at (default: its summary.json, else 1)")
     p.add_argument("--format", action="append", choices=("png", "svg"), help="figure format (default png)")
     p = sub.add_parser("bench", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
@@ -158,7 +162,7 @@ def print_summary(out: Path, s: dict) -> None:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    for path in plot_run(args.run_dir, args.out, tuple(args.format or ["png"])):
+    for path in plot_run(args.run_dir, args.out, tuple(args.format or ["png"]), args.baseline, args.time_scale):
         print(path)
     return 0
 

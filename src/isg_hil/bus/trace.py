@@ -137,3 +137,47 @@ def trace_stats(path: Path, contract: BusContract, warn=None) -> dict:
             "crc_errors": crc_errors[name],
         }
     return out
+
+
+TRACE_FORMATS = (".log", ".asc", ".blf", ".csv", ".trc", ".mf4")
+
+
+def convert_trace(source: Path, target: Path, warn=None) -> int:
+    """Copy every frame of `source` into `target`, the formats chosen by the file extensions
+    (python-can's readers and writers); returns the number of frames."""
+    source, target = Path(source), Path(target)
+    if target.suffix.lower() not in TRACE_FORMATS:
+        raise TraceError(f"{target}: unknown trace format '{target.suffix}' (known: {', '.join(TRACE_FORMATS)})")
+    if target.resolve() == source.resolve():
+        raise TraceError(f"{target}: the output would overwrite the input")
+    frames = list(read_trace(source, warn))          # read all first: a corrupt input writes nothing
+    integer_channels = target.suffix.lower() in (".asc", ".blf")
+    try:
+        writer = TraceWriter(target, flush_every_s=1.0)
+    except TraceError:
+        raise
+    try:
+        for msg in frames:
+            if integer_channels and not isinstance(msg.channel, int):
+                msg.channel = None                   # ASC/BLF number their channels; "can0" -> the default 1
+            elif not integer_channels and isinstance(msg.channel, int):
+                msg.channel = f"can{msg.channel - 1}"   # ASC/BLF count channels from 1, SocketCAN from can0
+            writer.write(msg)
+    finally:
+        writer.close()
+    return len(frames)
+
+
+def decode_to_csv(path: Path, contract: BusContract, out: Path, warn=None) -> int:
+    """Write the decoded signals in long form: time_s, message, signal, value (one row per signal)."""
+    import csv
+
+    rows = 0
+    with Path(out).open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time_s", "message", "signal", "value"])
+        for t, name, signals in decode_frames(path, contract, warn):
+            for signal, value in signals.items():
+                writer.writerow([f"{t:.6f}", name or "unknown", signal, value])
+                rows += 1
+    return rows

@@ -17,7 +17,7 @@ from isg_hil import config, metrics, sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
-from isg_hil.bus.trace import TraceWriter, decode_frames, trace_stats
+from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, trace_stats
 from isg_hil.run_inputs import prepare_run
 from isg_hil.shell.common import BenchError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
@@ -40,7 +40,8 @@ def add_bench_options(p: argparse.ArgumentParser, seconds_type) -> None:
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<timestamp>)")
     p.add_argument("--hcu-wait", type=seconds_type, default=30.0, metavar="S",
                    help="wall seconds to wait for the HCU's first frames (default 30)")
-    p.add_argument("--no-ui", action="store_true", help="no live view; one line per phase on stderr")
+    p.add_argument("--no-ui", action="store_true",
+                   help="no live dashboard (it is shown only on a terminal anyway); one line per phase on stderr")
 
 
 
@@ -56,6 +57,8 @@ def _say(args, text: str) -> None:
 def _finish(args, bench: PlantBench, result: sim.RunResult, out: Path, extra: dict) -> None:
     from isg_hil.cli import print_summary, write_run
 
+    if getattr(bench, "dashboard", None) is not None:
+        bench.dashboard.close()          # before the summary is printed below it
     cal = bench.cal
     summary = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, args.cycle, args.repeat)
     summary["segment_s"] = [args.t_from or 0.0, args.t_to if args.t_to is not None else None]
@@ -81,6 +84,12 @@ def _plant_session(args, stack: ExitStack, port: int):
     stack.callback(trace.close)
     bench = PlantBench(bus, handle.config, contract, cal, cycle, opts,
                        BenchOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait), trace, stop)
+    if not args.no_ui and sys.stdout.isatty():
+        from isg_hil.shell.dashboard import Dashboard
+
+        bench.dashboard = dashboard = Dashboard()
+        stack.callback(dashboard.close)
+        bench.on_snapshot = dashboard.update
     return bench, handle, out, stop
 
 
@@ -139,11 +148,38 @@ def cmd_hcu(args) -> int:
 
 
 def cmd_trace(args) -> int:
+    command = args.trace_command
+    if command == "convert":
+        n = convert_trace(args.source, args.target, _warn)
+        _say(args, f"{n} frames: {args.source} -> {args.target}")
+        return 0
     contract = BusContract(args.dbc)
-    if args.trace_command == "decode":
+    if command == "decode":
+        if args.csv is not None:
+            rows = decode_to_csv(args.file, contract, args.csv, _warn)
+            _say(args, f"{rows} signal values -> {args.csv}")
+            return 0
         for t, name, signals in decode_frames(args.file, contract, _warn):
             text = " ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in signals.items())
             print(f"{t:.6f} {name or 'unknown'} {text}")
+        return 0
+    if command == "diff":
+        from isg_hil.bus.compare import compare
+        from isg_hil.shell.replay import frames_of
+
+        a, b = frames_of(args.first, contract, _warn), frames_of(args.second, contract, _warn)
+        scale = args.time_scale or _recorded_time_scale(args.first)
+        diffs = compare(contract, a, b, scale, args.skip, args.slack, dict(args.tol), args.allow,
+                        messages=contract.commands + contract.status)
+        if not any(d.compared for d in diffs):
+            raise BenchError(f"{args.first} and {args.second} have no DBC message in common to compare")
+        return 1 if _print_diffs(f"{args.first} vs {args.second}", diffs, args.json) else 0
+    if command == "plot":
+        from isg_hil.plot import plot_trace_signals
+
+        scale = args.time_scale or _recorded_time_scale(args.file)
+        path = plot_trace_signals(args.file, contract, args.signals, args.out, scale, _warn)
+        print(path)
         return 0
     stats = trace_stats(args.file, contract, _warn)
     if args.json:
@@ -194,9 +230,6 @@ def _recorded_time_scale(trace: Path) -> float:
 
 def cmd_replay(args) -> int:
     """Feed a trace's plant-side frames to an HCU; compare its commands with the recorded ones."""
-    from rich.console import Console
-    from rich.table import Table
-
     from isg_hil.shell.replay import compare, from_hcu_start, load_frames, replay
 
     contract = BusContract(args.dbc)
@@ -223,22 +256,30 @@ def cmd_replay(args) -> int:
                    f"recorded at time scale {scale:g}) to HCU pid {hcu.pid}")
         replayed = replay(bus, status, stop, hcu.died)
     diffs = compare(contract, recorded, replayed, scale, args.skip, args.slack, dict(args.tol), args.allow)
-    failed = [d for d in diffs if not d.ok]
-    if args.json:
-        print(json.dumps([d.__dict__ | {"ok": d.ok} for d in diffs], indent=2))
-    else:
-        table = Table(title=f"replay of {args.trace}: {len(failed)} of {len(diffs)} signals differ")
-        for col in ("message", "signal", "compared", "mismatched", "worst", "tolerance", "first mismatch s"):
-            table.add_column(col, justify="left" if col in ("message", "signal") else "right")
-        for d in diffs:
-            style = "red" if not d.ok else ""
-            table.add_row(d.message, d.signal, str(d.compared), f"[{style}]{d.mismatched}[/]" if style else str(d.mismatched),
-                          f"{d.worst:.4g}", f"{d.tolerance:.4g}",
-                          "-" if d.first_mismatch_s is None else f"{d.first_mismatch_s:.2f}")
-        Console().print(table)
     if not any(d.compared for d in diffs):
         raise BenchError("the HCU sent no command frames during the replay (see replay-hcu.log)")
+    failed = _print_diffs(f"replay of {args.trace}", diffs, args.json)
     return 130 if stop else (1 if failed else 0)
+
+
+def _print_diffs(title: str, diffs, as_json: bool) -> int:
+    """Print a signal-by-signal comparison; returns the number of signals that differ."""
+    from rich.console import Console
+    from rich.table import Table
+
+    failed = [d for d in diffs if not d.ok]
+    if as_json:
+        print(json.dumps([d.__dict__ | {"ok": d.ok} for d in diffs], indent=2))
+        return len(failed)
+    table = Table(title=f"{title}: {len(failed)} of {len(diffs)} signals differ")
+    for col in ("message", "signal", "compared", "mismatched", "worst", "tolerance", "first mismatch s"):
+        table.add_column(col, justify="left" if col in ("message", "signal") else "right")
+    for d in diffs:
+        mismatched = f"[red]{d.mismatched}[/]" if not d.ok else str(d.mismatched)
+        table.add_row(d.message, d.signal, str(d.compared), mismatched, f"{d.worst:.4g}", f"{d.tolerance:.4g}",
+                      "-" if d.first_mismatch_s is None else f"{d.first_mismatch_s:.2f}")
+    Console().print(table)
+    return len(failed)
 
 
 def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
@@ -262,15 +303,39 @@ def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
     p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS))
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
 
-    p = sub.add_parser("trace", help="decode a trace or print its message statistics")
+    p = sub.add_parser("trace", help="decode, inspect, plot, convert and compare traces")
     tsub = p.add_subparsers(dest="trace_command", required=True)
-    for name, text in (("decode", "print the decoded signals of every frame"),
-                       ("stats", "per-message counts and periods")):
-        q = tsub.add_parser(name, help=text)
-        q.add_argument("file", type=Path)
-        q.add_argument("--dbc", type=Path, default=None)
-        if name == "stats":
-            q.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    q = tsub.add_parser("decode", help="the decoded signals of every frame (a listing, or CSV with --csv)")
+    q.add_argument("file", type=Path)
+    q.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write time_s,message,signal,value rows")
+    q.add_argument("--dbc", type=Path, default=None)
+    q = tsub.add_parser("stats", help="per-message counts and periods against GenMsgCycleTime")
+    q.add_argument("file", type=Path)
+    q.add_argument("--dbc", type=Path, default=None)
+    q.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    q = tsub.add_parser("plot", help="plot decoded signals over time")
+    q.add_argument("file", type=Path)
+    q.add_argument("signals", nargs="+", metavar="SIGNAL", help="DBC signal names")
+    q.add_argument("--out", type=Path, default=None, help="figure file, .png or .svg (default: TRACE.png)")
+    q.add_argument("--time-scale", type=positive_float, default=None, metavar="K",
+                   help="time scale the trace was recorded at (default: its summary.json, else 1)")
+    q.add_argument("--dbc", type=Path, default=None)
+    q = tsub.add_parser("convert", help="convert between candump .log, .asc, .blf (and python-can's other formats)")
+    q.add_argument("source", type=Path)
+    q.add_argument("target", type=Path)
+    q = tsub.add_parser("diff", help="compare two traces by decoded signals, with tolerances")
+    q.add_argument("first", type=Path)
+    q.add_argument("second", type=Path)
+    q.add_argument("--dbc", type=Path, default=None)
+    q.add_argument("--tol", type=_tolerance, action="append", default=[], metavar="SIGNAL=TOL",
+                   help="tolerance of one signal in DBC units (default: exact for integers, two resolution steps)")
+    q.add_argument("--allow", type=_share, default=0.0, metavar="SHARE", help="accepted share of mismatched frames")
+    q.add_argument("--slack", type=positive_float, default=1.5, metavar="CYCLES", help="time slack (default 1.5 cycles)")
+    q.add_argument("--skip", type=seconds, default=0.0, metavar="S", help="do not compare the first S seconds")
+    q.add_argument("--time-scale", type=positive_float, default=None, metavar="K",
+                   help="time scale of the recordings (default: the first trace's summary.json, else 1)")
+    q.add_argument("--json", action="store_true", help="print the comparison as JSON")
+
     p = sub.add_parser("replay", help="feed a trace's plant-side frames to an HCU and compare its commands")
     p.add_argument("trace", type=Path, help="a recorded trace (candump -L, ASC, BLF, ...)")
     add_bus_options(p, positive_float)

@@ -89,6 +89,7 @@ class PlantBench:
         self.started_wall: float | None = None         # time.time() when the cycle started
         self.injector = None                           # a testing.faults.FaultInjector, or None
         self.on_cycle = None                           # (t) -> None, once per controller cycle (bench control)
+        self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
 
     # --- frames --------------------------------------------------------------------------------
@@ -189,6 +190,7 @@ class PlantBench:
         clock.start()
         self.started_wall = time.time()
         injector, wall_dt = self.injector, dt / self.bench.time_scale
+        snapshot_every = max(1, int(round(0.2 * self.bench.time_scale / opts.cycle_s)))
         for k in range(n):
             if self.stop:
                 break
@@ -209,6 +211,8 @@ class PlantBench:
                     sim.apply_commands(car, self.cmd, drv, act)
                     rec.record(k, car, drv, act)
                     self.cycles_done = k + 1
+                    if self.on_snapshot is not None and k % snapshot_every == 0:
+                        self.on_snapshot(self.snapshot(k, drv, act))
                     if self.trace is not None:
                         self.trace.maybe_flush()
                 self.send_status(k, j)
@@ -218,6 +222,44 @@ class PlantBench:
                 if k < n - 1:
                     plant.advance(s, act, 1)
         return rec.result(car, time.perf_counter() - started)
+
+    def snapshot(self, k: int, drv, act) -> dict:
+        """Plain numbers for the live dashboard (cheap: called every 0.2 s of wall time)."""
+        import numpy as np
+
+        from isg_hil.bus.selection import describe
+        from isg_hil.driver.base import STATES
+        from isg_hil.metrics import tolerance_band
+        from isg_hil.signals import ClutchState, EngineState
+
+        if not hasattr(self, "_band"):
+            self._band = tolerance_band(self.cycle.speed_m_s * 3.6, self.opts.cycle_s)
+        car, st = self.car, self.car.state
+        clock = self.clock
+        recent = clock._lateness[max(0, clock._count - int(1.0 / clock.period)):clock._count] * 1e6
+        messages = {}
+        supervisors = {x.codec.name: x for x in self.supervisors}
+        for codec in self.commands + self.status_codecs:
+            times = self.book.times[codec.name][-21:]
+            period = float(np.median(np.diff(times))) * 1000.0 if len(times) > 2 else None
+            sup = supervisors.get(codec.name)
+            messages[codec.name] = {"period_ms": period, "cycle_ms": codec.cycle_s * 1000.0,
+                                    "e2e": sup.e2e_errors + sup.range_errors if sup else 0,
+                                    "timeouts": sup.timeouts if sup else 0}
+        return {
+            "cycle": self.cycle.name, "t": k * self.opts.cycle_s, "t_end": self.cycle.duration_s,
+            "time_scale": self.bench.time_scale, "bus": describe(self.bus_config), "hcu_pid": self.hcu_pid,
+            "v_kmh": st.v * 3.6, "v_target_kmh": float(self.cycle.speed_m_s[k] * 3.6),
+            "band_low_kmh": float(self._band[0][k]), "band_high_kmh": float(self._band[1][k]),
+            "alpha": drv.alpha, "beta": drv.beta, "driver_state": STATES[drv.state], "gear": act.gear,
+            "clutch": ClutchState(car.tcu.state).name, "engine_rpm": st.omega * 30 / np.pi,
+            "engine_Nm": car.ems.brake_torque, "engine_state": EngineState(car.ems.state).name,
+            "isg_rpm": st.omega * 30 / np.pi, "isg_Nm": act.isg_torque, "soc": st.soc,
+            "fuel_g": st.fuel_kg * 1000.0, "distance_km": st.distance_m / 1000.0, "messages": messages,
+            "jitter_us_p99": float(np.percentile(recent, 99)) if recent.size else 0.0,
+            "jitter_us_max": float(clock._lateness[:clock._count].max() * 1e6) if clock._count else 0.0,
+            "deadline_misses": clock.misses, "safe_state_s": self.safe_state_s, "in_safe_state": self.in_safe_state,
+        }
 
     def _enter_or_leave_safe_state(self, safe: bool) -> None:
         if safe and not self.in_safe_state:

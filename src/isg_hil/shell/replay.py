@@ -7,37 +7,19 @@ back and compares them with the recorded ones, signal by signal, in simulated ti
 command value matches when a replayed frame of the same message within `slack` cycles of its time
 carries the same value within the signal's tolerance (default: exact for integer signals such as
 modes and gears, two steps of the DBC resolution for physical ones), since the HCU's cycle is not
-phase-locked to the replay.
+phase-locked to the replay (`isg_hil.bus.compare`).
 """
 
 from __future__ import annotations
 
 import time
-from bisect import bisect_left, bisect_right
-from collections import defaultdict
-from dataclasses import dataclass
 
 import can
 
 from isg_hil.bus.codec import BusContract
+from isg_hil.bus.compare import SignalDiff, compare  # noqa: F401  (the comparison replay reports)
 from isg_hil.bus.trace import TraceError, read_trace
 from isg_hil.shell.common import BenchError, StopFlag
-
-
-@dataclass
-class SignalDiff:
-    message: str
-    signal: str
-    compared: int
-    mismatched: int
-    worst: float               # the largest deviation of the best match, DBC units
-    tolerance: float
-    first_mismatch_s: float | None
-    allowed_share: float = 0.0     # the share of mismatched frames still accepted
-
-    @property
-    def ok(self) -> bool:
-        return self.mismatched <= self.allowed_share * self.compared
 
 
 def load_frames(path, contract: BusContract, warn=None):
@@ -59,6 +41,18 @@ def load_frames(path, contract: BusContract, warn=None):
         raise TraceError(f"{path}: no HCU command frames of {contract.path} in it: nothing to compare with")
     status.sort(key=lambda r: r[0])
     return status, commands
+
+
+def frames_of(path, contract: BusContract, warn=None):
+    """Every DBC frame of a trace as (t from its first frame, id, payload)."""
+    frames, t0 = [], None
+    for msg in read_trace(path, warn):
+        t0 = msg.timestamp if t0 is None else t0
+        if msg.arbitration_id in contract.by_id:
+            frames.append((msg.timestamp - t0, msg.arbitration_id, bytes(msg.data)))
+    if not frames:
+        raise TraceError(f"{path}: no frame of {contract.path} in it")
+    return frames
 
 
 def from_hcu_start(status, commands, lead_s: float):
@@ -93,46 +87,3 @@ def replay(bus: can.BusABC, status_frames, stop: StopFlag, watch=lambda: None):
         if reason:
             raise BenchError(reason)
     return received
-
-
-def default_tolerance(signal) -> float:
-    integer = signal.conversion.scale == 1 and signal.conversion.offset == 0 and not signal.is_float
-    return 0.0 if integer else 2.0 * signal.conversion.scale
-
-
-def compare(contract: BusContract, recorded, replayed, time_scale: float, skip_s: float, slack_cycles: float,
-            tolerances: dict[str, float], allowed_share: float = 0.0) -> list[SignalDiff]:
-    """Compare the command frames (times in wall seconds; compared in simulated seconds)."""
-    decoded = {"recorded": defaultdict(list), "replayed": defaultdict(list)}
-    for kind, frames in (("recorded", recorded), ("replayed", replayed)):
-        for wall, frame_id, payload in frames:
-            t = wall * time_scale
-            codec = contract.by_id.get(frame_id)
-            if codec is None or codec.sender != "HCU" or not codec.crc_ok(payload):
-                continue
-            decoded[kind][codec.name].append((t, codec.message.decode(payload, decode_choices=False)))
-    out = []
-    for codec in contract.commands:
-        rec = decoded["recorded"][codec.name]
-        rep = decoded["replayed"][codec.name]
-        rep_t = [t for t, _ in rep]
-        slack = slack_cycles * codec.cycle_s
-        for b in codec.bindings:
-            signal = codec.message.get_signal_by_name(b.signal)
-            tol = tolerances.get(b.signal, default_tolerance(signal))
-            compared = mismatched = 0
-            worst, first = 0.0, None
-            for t, values in rec:
-                if t < skip_s:
-                    continue
-                lo, hi = bisect_left(rep_t, t - slack), bisect_right(rep_t, t + slack)
-                if lo == hi:
-                    continue            # the HCU sent nothing near this time (its start, the end)
-                compared += 1
-                best = min(abs(rep[i][1][b.signal] - values[b.signal]) for i in range(lo, hi))
-                if best > tol:
-                    mismatched += 1
-                    first = t if first is None else first
-                worst = max(worst, best)
-            out.append(SignalDiff(codec.name, b.signal, compared, mismatched, worst, tol, first, allowed_share))
-    return out
