@@ -15,8 +15,11 @@ sim reg2 --regen reg2
 sim base16 --variant base16
 sim base13 --variant base13
 sim stopstart --variant stopstart
+sim nedc_torquesplit
 for run in fig9_pi_reg3 fig10_pi_off fig21_lookahead_reg3; do
   "$ISG" plot "$out/$run" --out "$out/$run" >/dev/null
   cp "$out/$run/run.png" "docs/figures/$run.png"
 done
+"$ISG" plot "$out/nedc_torquesplit" --baseline "$out/base13" --out "$out/nedc_torquesplit" >/dev/null
+cp "$out/nedc_torquesplit/operating_points.png" docs/figures/fig23_operating_points.png
 echo "runs in $out, figures in docs/figures"
