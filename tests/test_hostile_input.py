@@ -128,13 +128,19 @@ def test_a_plant_killed_with_sigkill_leaves_a_trace_whose_complete_lines_are_val
     while time.monotonic() < deadline and (not trace.exists() or trace.stat().st_size < 200_000):
         time.sleep(0.2)
     children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert len(children) >= 2                  # the HCU and the embedded bus, each in its own session
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    for pid in children:                       # the HCU and the embedded bus have their own sessions
-        try:
-            os.kill(int(pid), signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+    deadline = time.monotonic() + 10           # they must not outlive the plant (PR_SET_PDEATHSIG)
+    while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() and
+                                              "Z" not in Path(f"/proc/{pid}/stat").read_text().split()[2]
+                                              for pid in children):
+        time.sleep(0.1)
+    survivors = [pid for pid in children if Path(f"/proc/{pid}").exists()
+                 and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"]
+    for pid in survivors:
+        os.kill(int(pid), signal.SIGKILL)
+    assert not survivors, f"children outlived the killed plant: {survivors}"
     warnings = []
     frames = list(read_trace(trace, warnings.append))
     assert len(frames) > 2000

@@ -73,10 +73,12 @@ class EmbeddedBus:
 
 
 def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
+    from isg_hil.shell.orphans import child_setup
+
     """Start the server (port 0: any free port) and wait until it accepts clients."""
     process = subprocess.Popen([sys.executable, "-m", "isg_hil.bus.embedded", "--port", str(port)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               start_new_session=True)
+                               start_new_session=True, preexec_fn=child_setup())
     deadline = time.monotonic() + timeout_s
     line = ""
     while time.monotonic() < deadline:
@@ -105,6 +107,7 @@ def serve(port: int) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGHUP, stop)
     print(f"{READY_PREFIX}{channel_url(server.port)}", flush=True)
     try:
         server.serve_forever()

@@ -15,14 +15,14 @@ class BenchError(RuntimeError):
 
 
 class StopFlag:
-    """Set by SIGINT or SIGTERM; the loop checks it every cycle and stops cleanly."""
+    """Set by SIGINT, SIGTERM or SIGHUP (a closed terminal); the loop checks it every cycle and stops cleanly."""
 
     def __init__(self):
         self.event = threading.Event()
         self.signal_name = ""
 
     def install(self) -> "StopFlag":
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, self._handle)
         return self
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
 from isg_hil.bus.selection import needs_embedded_server, open_bus, select_bus
 from isg_hil.shell.common import BenchError
+from isg_hil.shell.orphans import child_setup
 
 
 @dataclass
@@ -67,7 +68,8 @@ class HcuProcess:
         self.log = log_path.open("w")
         try:
             self.process = subprocess.Popen(command, env={**os.environ, **environment}, stdout=self.log,
-                                            stderr=subprocess.STDOUT, start_new_session=True)
+                                            stderr=subprocess.STDOUT, start_new_session=True,
+                                            preexec_fn=child_setup())
         except OSError as exc:
             self.log.close()
             raise BenchError(f"cannot start the HCU ({shlex.join(command)}): {exc.strerror}") from None
