@@ -1,5 +1,6 @@
 """Hand-checkable physics of the pure plant (eq. 1-8)."""
 
+import numpy as np
 import pytest
 
 from isg_hil.plant import Actuators, Battery, EngineModel, IsgModel, Plant, PlantState, VehicleModel
@@ -100,3 +101,21 @@ def test_fuel_model_and_eline(cal):
     for n in (1500, 2500, 3500):
         assert engine.eline(n * rpm) / engine.max_torque(n * rpm) == pytest.approx(0.8, abs=0.03)
     assert engine.fuel_rate(200.0, engine.min_torque(200.0)) == 0.0   # fuel cut burns nothing
+
+
+def test_the_compiled_and_the_plain_python_integrator_give_the_same_run():
+    """The numba kernel is the same function compiled: every logged value agrees (both paths)."""
+    from isg_hil import config, sim
+    from isg_hil.cycles import load_cycle
+    from isg_hil.plant.powertrain import KERNEL, integrate
+
+    cal = config.load_calibration()
+    cycle = load_cycle("nedc", 0.01, 1, 0.0, 200.0)
+    fast = sim.run(cycle, cal, sim.RunOptions())
+    plain = sim.run(cycle, cal, sim.RunOptions(compiled_plant=False))
+    if KERNEL is integrate:
+        pytest.skip("numba is not installed (or ISG_HIL_FAST=0): only the plain path exists here")
+    a, b = np.array(fast.timeseries, dtype=float), np.array(plain.timeseries, dtype=float)
+    assert a.shape == b.shape
+    np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
+    assert fast.energy_J == pytest.approx(plain.energy_J, rel=1e-9)

@@ -2,7 +2,7 @@
 
 | key | what | baseline |
 |---|---|---|
-| offline_realtime_factor | simulated s per wall s, offline closed loop, dt = 1 ms, one core | the same loop: no fast core exists yet, so the ratio is 1 by construction and says so |
+| offline_realtime_factor | simulated s per wall s, offline closed loop, dt = 1 ms, one core, numba-compiled plant integrator | the same loop with the plain Python integrator (`RunOptions(compiled_plant=False)`, `simulate --plain-plant`) |
 | batch_vehicle_seconds_per_s, batch_n | N variants (initial SoC) run one after another | one variant |
 | rt_jitter_us_p99, rt_deadline_misses | lateness of a 1 ms DeadlineClock loop (sleep then spin) | rt_naive_jitter_us_p99: `time.sleep(dt)` |
 | bus_frames_per_s | encode+send and receive+decode through the embedded bus | raw send+receive without the codec |
@@ -29,13 +29,16 @@ def _percentiles(values_s, scale=1e6):
 def bench_offline(seconds: float) -> dict:
     from isg_hil import config, sim
     from isg_hil.cycles import load_cycle
+    from isg_hil.plant.powertrain import KERNEL_NAME
 
     cal = config.load_calibration()
+    sim.run(load_cycle("nedc", 0.01, 1, 0.0, 2.0), cal, sim.RunOptions())     # compile (or load) the kernel first
     cycle = load_cycle("nedc", 0.01, 1, 0.0, seconds)
-    result = sim.run(cycle, cal, sim.RunOptions())
-    factor = cycle.duration_s / result.wall_s
-    return {"offline_realtime_factor": factor, "offline_baseline_realtime_factor": factor,
-            "offline_note": "one implementation so far: the baseline is the same loop (no fast core yet)"}
+    fast = sim.run(cycle, cal, sim.RunOptions())
+    plain = sim.run(cycle, cal, sim.RunOptions(compiled_plant=False))
+    return {"offline_realtime_factor": cycle.duration_s / fast.wall_s,
+            "offline_baseline_realtime_factor": cycle.duration_s / plain.wall_s,
+            "offline_note": f"plant integrator: {KERNEL_NAME} vs plain Python; driver, HCU and ECUs are Python in both"}
 
 
 def bench_batch(n: int, seconds: float) -> dict:
@@ -131,6 +134,7 @@ def bench_roundtrip(seconds: float) -> dict:
     contract = BusContract()
     status = contract.status_defaults()
     command_ids = {c.frame_id for c in contract.commands}
+    first_command = contract.commands[0].frame_id       # the first frame of each HCU cycle's burst
     trip, latency = [], []
     with start_embedded_bus(0) as server:
         bus = can.Bus(**server.config)
@@ -147,7 +151,7 @@ def bench_roundtrip(seconds: float) -> dict:
                     if msg is None or msg.arbitration_id not in command_ids or k <= 300:
                         continue
                     latency.append(time.time() - msg.timestamp)
-                    if sent_at is not None:
+                    if sent_at is not None and msg.arbitration_id == first_command:
                         trip.append(time.perf_counter() - sent_at)
                         sent_at = None
                 for codec in contract.status:

@@ -81,6 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_options(p)
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<timestamp>)")
     p.add_argument("--quiet", action="store_true", help="print only the run directory")
+    p.add_argument("--plain-plant", action="store_true",
+                   help="the plain Python plant integrator instead of the compiled one (the benchmark baseline)")
 
     p = sub.add_parser("plot", help="draw the figures of a run directory or of a trace")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR_OR_TRACE")
@@ -112,6 +114,7 @@ def _progress(quiet: bool):
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     cal, opts, cycle, out = prepare_run(args)
+    opts.compiled_plant = not args.plain_plant
     bar, progress = _progress(args.quiet)
     if bar is not None:
         with bar:

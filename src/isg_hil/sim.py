@@ -47,6 +47,7 @@ class RunOptions:
     cycle_s: float = 0.01
     log_every_s: float = 0.05
     soc_initial: float | None = None
+    compiled_plant: bool = True       # the numba-compiled plant integrator if numba is installed (False: plain Python)
 
 
 @dataclass
@@ -83,7 +84,7 @@ def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
     vehicle = VehicleModel(cal.vehicle, cal.tcu, engine.inertia, isg.inertia if isg else 0.0)
     battery = Battery(cal.bms, cal.mcu)
     plant = Plant(engine, isg, vehicle, battery, cal.tcu.clutch.static_friction_factor,
-                  cal.tcu.clutch.stick_band_rad_s, opts.dt)
+                  cal.tcu.clutch.stick_band_rad_s, opts.dt, compiled=opts.compiled_plant)
     soc0 = cal.bms.soc_initial if opts.soc_initial is None else opts.soc_initial
     state = PlantState(omega=cal.ems.idle_speed_rad_s, v=0.0, soc=soc0)
     regen_mode = variant.effective_regen(opts.regen)

@@ -13,9 +13,11 @@ within one step, so a stuck clutch stays exactly stuck (a drifting slip would ot
 band and chatter) and momentum is conserved exactly (a test checks it).
 
 The inputs (`Actuators`) are what the plant-side ECUs command; they are held constant over a
-controller cycle while the plant takes several steps. The loop is written out with local variables
-because it runs a million times per drive cycle; the same equations in readable form live in
-`vehicle.py`, `engine.py` and `battery.py`, and `tests/test_plant.py` holds the two together.
+controller cycle while the plant takes several steps. The steps run in `integrate`, a plain
+function of scalars because it runs a million times per drive cycle; the same equations in
+readable form live in `vehicle.py`, `engine.py` and `battery.py`, and `tests/test_plant.py` holds
+the two together. When numba is installed, `integrate` is compiled (`KERNEL`); `ISG_HIL_FAST=0`
+keeps the plain Python one, and the tests run both (`isg-hil bench` measures one against the other).
 
 Work is accumulated with the mean speed of each step, so that the explicit-Euler energy balance
 closes exactly: the kinetic energy a coasting car loses equals the road-load work.
@@ -23,6 +25,7 @@ closes exactly: the kinetic energy a coasting car loses equals the road-load wor
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 from isg_hil.plant.battery import Battery
@@ -64,11 +67,12 @@ class Plant:
     """Steps equations 1-8 with a fixed step `dt`."""
 
     def __init__(self, engine: EngineModel, isg: IsgModel | None, vehicle: VehicleModel, battery: Battery,
-                 static_friction_factor: float, stick_band: float, dt: float):
+                 static_friction_factor: float, stick_band: float, dt: float, compiled: bool = True):
         self.engine, self.isg, self.vehicle, self.battery = engine, isg, vehicle, battery
         self.f_s = static_friction_factor
         self.delta = stick_band
         self.dt = dt
+        self.kernel = KERNEL if compiled else integrate
 
     def advance(self, s: PlantState, a: Actuators, steps: int) -> None:
         """Integrate `steps` plant steps with the actuators held."""
@@ -90,61 +94,9 @@ class Plant:
         if w == 0.0 and v == 0.0 and T_comb == 0.0 and T_isg <= 0.0 and T_isg >= 0.0:
             s.clutch_torque, s.slip, s.stuck = 0.0, 0.0, False
             return                        # engine and car at rest, no torque: every derivative is zero
-        e_air = e_roll = e_fric = e_brk = e_clt = 0.0
-        e_mot = e_gen = 0.0
-        fuel = dist = 0.0
-        T_clt = slip = 0.0
-        stuck = False
-        for _ in range(steps):
-            T_f = c0 + (c1 + c2 * w) * w if w > 0.0 else 0.0
-            T_e = T_comb - T_f + T_isg                       # engine + ISG torque on the crank
-            F_air = air_k * v * v                            # eq. 3
-            F_roll = f_roll if v > 0.0 else 0.0
-            if coupled:
-                slip = w - r_v * v                           # eq. 6
-                if slip > delta:                             # eq. 5, slipping
-                    T_clt, stuck = T_c, False
-                elif slip < -delta:
-                    T_clt, stuck = -T_c, False
-                else:                                        # eq. 5, stick torque (see module doc)
-                    T_clt = (m_v * T_e + r_v * J_e * (F_air + F_roll + F_brk) + J_e * m_v * slip / dt) / denom
-                    stuck = -cap <= T_clt <= cap
-                    if not stuck:
-                        T_clt = cap if T_clt > 0.0 else -cap
-            else:                  # no torque through the clutch, but a gear in: the slip is still there
-                T_clt, stuck = 0.0, False
-                slip = w - r_v * v if r_v > 0.0 else 0.0
-            # eq. 1
-            w_new = w + (T_e - T_clt) * dt / J_e
-            if w_new < 0.0:                                  # the crank does not turn backwards
-                w_new = 0.0
-            # eq. 2 (with the brakes and the rolling resistance holding a stopped car)
-            F_drive = r_v * T_clt
-            if v <= 0.0 and F_drive <= F_brk + f_roll:
-                v_new = 0.0
-            else:
-                v_new = v + (F_drive - F_air - F_roll - F_brk) * dt / m_v
-                if v_new < 0.0:
-                    v_new = 0.0
-            v_mid = 0.5 * (v + v_new) * dt
-            w_mid = 0.5 * (w + w_new) * dt
-            e_air += F_air * v_mid
-            e_roll += F_roll * v_mid
-            e_brk += F_brk * v_mid
-            e_fric += T_f * w_mid
-            if not stuck and coupled:
-                e_clt += abs(T_clt * slip) * dt
-            # eq. 7 and 8
-            p_mech = T_isg * w_mid
-            if p_mech < 0.0:
-                e_gen -= p_mech * eta_chg
-                soc -= p_mech * eta_chg / cap_J
-            else:
-                e_mot += p_mech / eta_dis
-                soc -= p_mech / eta_dis / cap_J
-            fuel += T_comb * w_mid * fuel_k
-            dist += v_mid
-            w, v = w_new, v_new
+        (w, v, soc, T_clt, slip, stuck, e_air, e_roll, e_fric, e_brk, e_clt, e_mot, e_gen, fuel,
+         dist) = self.kernel(steps, dt, w, v, soc, J_e, m_v, c0, c1, c2, air_k, f_roll, r_v, T_comb, T_isg, T_c, F_brk,
+                             fuel_k, eta_chg, eta_dis, cap_J, coupled, cap, delta, denom)
         s.omega, s.v, s.soc = w, v, soc
         s.clutch_torque, s.slip, s.stuck = T_clt, slip, stuck
         en = s.energy
@@ -159,3 +111,80 @@ class Plant:
             en["regen"] += e_gen
         s.fuel_kg += fuel
         s.distance_m += dist
+
+
+def integrate(steps, dt, w, v, soc, J_e, m_v, c0, c1, c2, air_k, f_roll, r_v, T_comb, T_isg, T_c, F_brk, fuel_k,
+              eta_chg, eta_dis, cap_J, coupled, cap, delta, denom):
+    """`steps` plant steps of eq. 1, 2, 5-8 with the inputs held (the straightforward Python loop;
+    `KERNEL` is this function compiled by numba when it is installed, see the module doc).
+    Returns (omega, v, SoC, T_clt, slip, stuck, and the step's energies, fuel and distance)."""
+    e_air = e_roll = e_fric = e_brk = e_clt = 0.0
+    e_mot = e_gen = 0.0
+    fuel = dist = 0.0
+    T_clt = slip = 0.0
+    stuck = False
+    for _ in range(steps):
+        T_f = c0 + (c1 + c2 * w) * w if w > 0.0 else 0.0
+        T_e = T_comb - T_f + T_isg                       # engine + ISG torque on the crank
+        F_air = air_k * v * v                            # eq. 3
+        F_roll = f_roll if v > 0.0 else 0.0
+        if coupled:
+            slip = w - r_v * v                           # eq. 6
+            if slip > delta:                             # eq. 5, slipping
+                T_clt, stuck = T_c, False
+            elif slip < -delta:
+                T_clt, stuck = -T_c, False
+            else:                                        # eq. 5, stick torque (see module doc)
+                T_clt = (m_v * T_e + r_v * J_e * (F_air + F_roll + F_brk) + J_e * m_v * slip / dt) / denom
+                stuck = -cap <= T_clt <= cap
+                if not stuck:
+                    T_clt = cap if T_clt > 0.0 else -cap
+        else:                  # no torque through the clutch, but a gear in: the slip is still there
+            T_clt, stuck = 0.0, False
+            slip = w - r_v * v if r_v > 0.0 else 0.0
+        # eq. 1
+        w_new = w + (T_e - T_clt) * dt / J_e
+        if w_new < 0.0:                                  # the crank does not turn backwards
+            w_new = 0.0
+        # eq. 2 (with the brakes and the rolling resistance holding a stopped car)
+        F_drive = r_v * T_clt
+        if v <= 0.0 and F_drive <= F_brk + f_roll:
+            v_new = 0.0
+        else:
+            v_new = v + (F_drive - F_air - F_roll - F_brk) * dt / m_v
+            if v_new < 0.0:
+                v_new = 0.0
+        v_mid = 0.5 * (v + v_new) * dt
+        w_mid = 0.5 * (w + w_new) * dt
+        e_air += F_air * v_mid
+        e_roll += F_roll * v_mid
+        e_brk += F_brk * v_mid
+        e_fric += T_f * w_mid
+        if not stuck and coupled:
+            e_clt += abs(T_clt * slip) * dt
+        # eq. 7 and 8
+        p_mech = T_isg * w_mid
+        if p_mech < 0.0:
+            e_gen -= p_mech * eta_chg
+            soc -= p_mech * eta_chg / cap_J
+        else:
+            e_mot += p_mech / eta_dis
+            soc -= p_mech / eta_dis / cap_J
+        fuel += T_comb * w_mid * fuel_k
+        dist += v_mid
+        w, v = w_new, v_new
+    return w, v, soc, T_clt, slip, stuck, e_air, e_roll, e_fric, e_brk, e_clt, e_mot, e_gen, fuel, dist
+
+
+def _compiled_kernel():
+    """`integrate` compiled by numba (cached on disk), unless ISG_HIL_FAST=0 or numba is missing."""
+    if os.environ.get("ISG_HIL_FAST", "1") == "0":
+        return integrate, "python"
+    try:
+        import numba
+    except ImportError:
+        return integrate, "python"
+    return numba.njit(cache=True, nogil=True)(integrate), f"numba {numba.__version__}"
+
+
+KERNEL, KERNEL_NAME = _compiled_kernel()
