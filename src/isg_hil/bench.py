@@ -3,7 +3,7 @@
 | key | what | baseline |
 |---|---|---|
 | offline_realtime_factor | simulated s per wall s, offline closed loop, dt = 1 ms, one core, numba-compiled plant integrator | the same loop with the plain Python integrator (`RunOptions(compiled_plant=False)`, `simulate --plain-plant`) |
-| batch_vehicle_seconds_per_s, batch_n | N variants (initial SoC) run one after another | one variant |
+| batch_vehicle_seconds_per_s, batch_n | `isg_hil.sweep` of N variants (initial SoC), one core | - (the vectorised sweep it should be compared with does not exist) |
 | rt_jitter_us_p99, rt_deadline_misses | lateness of a 1 ms DeadlineClock loop (sleep then spin) | rt_naive_jitter_us_p99: `time.sleep(dt)` |
 | bus_frames_per_s | encode+send and receive+decode through the embedded bus | raw send+receive without the codec |
 | hcu_roundtrip_us_p50/p99 | a status frame out -> our HCU's next command frame back, embedded bus, 1x | - (it includes the phase of the HCU's own 10 ms cycle; bus_latency_us_* is the one-way frame latency) |
@@ -42,17 +42,13 @@ def bench_offline(seconds: float) -> dict:
 
 
 def bench_batch(n: int, seconds: float) -> dict:
-    from isg_hil import config, sim
-    from isg_hil.cycles import load_cycle
+    from isg_hil.batch import sweep
 
-    cal = config.load_calibration()
-    cycle = load_cycle("nedc", 0.01, 1, 0.0, seconds)
     started = time.perf_counter()
-    for soc in np.linspace(0.45, 0.65, n):
-        sim.run(cycle, cal, sim.RunOptions(soc_initial=float(soc)))
+    sweep({"soc": [float(x) for x in np.linspace(0.45, 0.65, n)]}, "nedc", 1, 0.0, seconds)
     wall = time.perf_counter() - started
-    return {"batch_vehicle_seconds_per_s": n * cycle.duration_s / wall, "batch_n": n,
-            "batch_note": "variants run one after another (no vectorised sweep yet)"}
+    return {"batch_vehicle_seconds_per_s": n * seconds / wall, "batch_n": n,
+            "batch_note": "isg_hil.sweep on one core: variants run one after another (not vectorised)"}
 
 
 def bench_realtime(seconds: float, period_s: float = 0.001) -> dict:

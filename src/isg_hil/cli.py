@@ -26,8 +26,10 @@ from isg_hil.run_inputs import prepare_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell.common import BenchError
 
+from isg_hil.batch import SweepError  # noqa: E402
+
 USER_ERRORS = (config.ConfigError, CycleError, sim.SimulationError, PlotError, ContractError, BusSelectionError,
-               BenchError, TraceError, EmbeddedBusError)
+               BenchError, TraceError, EmbeddedBusError, SweepError)
 
 
 class UserError(Exception):
@@ -67,6 +69,24 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory (default: the repository's ecus/)")
 
 
+def cmd_sweep(args) -> int:
+    from concurrent.futures import ProcessPoolExecutor
+
+    from isg_hil.batch import load_sweep_file, sweep, write_table
+
+    spec = load_sweep_file(args.file)
+    executor = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
+    try:
+        rows = sweep(spec["grid"], spec["cycle"], spec["repeat"], spec["t_from"], spec["t_to"], executor, args.ecus)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    out = args.out or Path(args.file).with_suffix(".csv")
+    write_table(rows, out)
+    print(out)
+    return 0
+
+
 def cmd_bench(args) -> int:
     from isg_hil import bench
 
@@ -92,10 +112,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-scale", type=_positive_float, default=None, metavar="K",
                    help="time scale a trace was recorded at (default: its summary.json, else 1)")
     p.add_argument("--format", action="append", choices=("png", "svg"), help="figure format (default png)")
+    p = sub.add_parser("sweep", help="run the parameter variants of a sweep file; one summary row each")
+    p.add_argument("file", type=Path, help="TOML: cycle, from_s, to_s, repeat and a [grid] (or [[variants]])")
+    p.add_argument("--out", type=Path, default=None, help="table, .csv or .parquet (default FILE.csv)")
+    p.add_argument("--workers", type=_repeat, default=1, help="processes (default 1)")
+    p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     p = sub.add_parser("bench", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
-    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "bench": cmd_bench,
+    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "bench": cmd_bench, "sweep": cmd_sweep,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
     return parser
 

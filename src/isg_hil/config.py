@@ -338,3 +338,31 @@ def _check_consistency(cal: Calibration, ecus_dir: Path) -> None:
         fail("hcu", "soc.hard_low", "must not be below the BMS hard minimum (bms.toml soc_hard_min)")
     if soc.low + soc.dod_limit > bms.soc_hard_max:
         fail("hcu", "soc.dod_limit", "the DoD window top soc.low + dod_limit exceeds bms.toml soc_hard_max")
+
+
+def with_overrides(calibration: Calibration, overrides: typing.Mapping[str, typing.Any],
+                   where: str = "override") -> Calibration:
+    """A copy of `calibration` with dotted keys replaced (`"vehicle.mass_kg": 1400`,
+    `"hcu.soc.k_low": 40`), each value checked against its field's range as a file value is."""
+    for key, value in overrides.items():
+        parts = key.split(".")
+        chain = [calibration]
+        for name in parts[:-1]:
+            node = chain[-1]
+            if not dataclasses.is_dataclass(node) or name not in {f.name for f in dataclasses.fields(node)}:
+                raise ConfigError(f"{where}: key '{key}': no calibration table '{name}'")
+            chain.append(getattr(node, name))
+        node, leaf = chain[-1], parts[-1]
+        fields_by_name = {f.name: f for f in dataclasses.fields(node)} if dataclasses.is_dataclass(node) else {}
+        if leaf not in fields_by_name or dataclasses.is_dataclass(getattr(node, leaf)):
+            known = ", ".join(sorted(fields_by_name)) or "none"
+            raise ConfigError(f"{where}: key '{key}': not a calibration value (known here: {known})")
+        kind = typing.get_type_hints(type(node))[leaf]
+        new = _check_value(value, kind, fields_by_name[leaf].metadata, where, key)
+        for parent, name in zip(reversed(chain[:-1]), reversed(parts[:-1])):
+            node = dataclasses.replace(node, **{leaf: new})
+            new, leaf = node, name
+            node = parent
+        calibration = dataclasses.replace(node, **{leaf: new})
+    _check_consistency(calibration, Path(where))
+    return calibration

@@ -1,0 +1,138 @@
+"""Batch sweeps: many closed-loop runs of parameter variants, one summary row per variant.
+
+    rows = isg_hil.sweep({"soc": [0.5, 0.6], "vehicle.mass_kg": [1300, 1500]}, cycle="nedc", t_to=60)
+
+A grid is a mapping of parameter to values (every combination is run) or a list of mappings (one
+variant each). Parameters are `soc` (initial SoC), `driver`, `regen`, `variant`, or any
+calibration value by its dotted key in `ecus/` (`vehicle.mass_kg`, `vehicle.drag_coefficient`,
+`hcu.soc.k_low`, `driver.lookahead.lookahead_time_s` for the paper's t_ad, ...), checked against its
+physical range like a calibration file. `executor` is any `concurrent.futures.Executor`: a
+`ProcessPoolExecutor` for the cores of one machine, or `distributed.Client(...).get_executor()`
+to spread a large sweep over a Dask cluster. Each variant is the offline closed loop (compiled
+plant integrator, Python controllers), so a sweep runs at about 600 simulated s per wall s per
+core; the vectorised sweep that issue 5 asks for (10^6 per core) does not exist yet.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import tomllib
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from pathlib import Path
+
+RUN_KEYS = {"soc", "driver", "regen", "variant"}
+ROW_FIGURES = ("distance_km", "fuel_l_per_100km", "soc_end", "regen_kJ", "speed_rms_kmh", "pedal_switches",
+               "outside_tolerance_s", "realtime_factor")
+
+
+class SweepError(ValueError):
+    """A grid or a sweep file that is wrong (one-line message)."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    index: int
+    params: dict
+    cycle: str
+    repeat: int
+    t_from: float | None
+    t_to: float | None
+    ecus: str | None
+
+
+def variants_of(grid) -> list[dict]:
+    if isinstance(grid, dict):
+        if not grid:
+            raise SweepError("the grid is empty")
+        keys = list(grid)
+        for key, values in grid.items():
+            if not isinstance(values, (list, tuple)) or not values:
+                raise SweepError(f"grid '{key}': expected a non-empty list of values, got {values!r}")
+        return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
+    if isinstance(grid, (list, tuple)) and grid and all(isinstance(v, dict) for v in grid):
+        return [dict(v) for v in grid]
+    raise SweepError("a grid is a mapping of parameter -> list of values, or a non-empty list of mappings")
+
+
+def run_variant(variant: Variant) -> dict:
+    """One closed-loop run; its summary row (module level, so that executors can pickle it)."""
+    from isg_hil import config, metrics, sim
+    from isg_hil.cycles import load_cycle
+
+    run = {k: v for k, v in variant.params.items() if k in RUN_KEYS}
+    overrides = {k: v for k, v in variant.params.items() if k not in RUN_KEYS}
+    cal = config.with_overrides(config.load_calibration(variant.ecus), overrides, f"sweep variant {variant.index}")
+    opts = sim.RunOptions(driver=run.get("driver", "lookahead"), regen=run.get("regen", "reg3"),
+                          variant=run.get("variant", "torquesplit"), soc_initial=run.get("soc"))
+    cycle = load_cycle(variant.cycle, opts.cycle_s, variant.repeat, variant.t_from, variant.t_to)
+    result = sim.run(cycle, cal, opts)
+    s = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, variant.cycle, variant.repeat)
+    return {"variant": variant.index, **variant.params,
+            "distance_km": s["distance_km"], "fuel_l_per_100km": s["fuel"]["l_per_100km"],
+            "soc_end": float(result.soc[-1]), "regen_kJ": s["energy_kJ"]["regen"],
+            "speed_rms_kmh": s["speed_error_kmh"]["rms"], "pedal_switches": s["pedal"]["switches"],
+            "outside_tolerance_s": s["speed_error_kmh"]["outside_tolerance_s"],
+            "realtime_factor": s["realtime_factor"]}
+
+
+def sweep(grid, cycle: str = "nedc", repeat: int = 1, t_from: float | None = None, t_to: float | None = None,
+          executor: Executor | None = None, ecus: Path | str | None = None) -> list[dict]:
+    """Run every variant of `grid`; one summary row per variant, in grid order."""
+    from isg_hil import config, sim
+    from isg_hil.cycles import CycleError, load_cycle
+
+    params = variants_of(grid)
+    base = config.load_calibration(ecus)
+    try:
+        load_cycle(cycle, 0.01, repeat, t_from, t_to)
+    except CycleError as exc:
+        raise SweepError(str(exc)) from None
+    for i, p in enumerate(params):          # every variant is checked before any runs
+        config.with_overrides(base, {k: v for k, v in p.items() if k not in RUN_KEYS}, f"sweep variant {i}")
+        if "soc" in p and not base.bms.soc_hard_min < p["soc"] < base.bms.soc_hard_max:
+            raise SweepError(f"sweep variant {i}: soc {p['soc']!r} outside the battery's hard limits")
+        for key in ("driver", "regen", "variant"):
+            if key in p:
+                sim.RunOptions(**{key: p[key]})
+    variants = [Variant(i, p, cycle, repeat, t_from, t_to, str(ecus) if ecus else None) for i, p in enumerate(params)]
+    if executor is None:
+        return [run_variant(v) for v in variants]
+    return list(executor.map(run_variant, variants))
+
+
+def write_table(rows: list[dict], path: Path) -> Path:
+    """CSV (or Parquet for a .parquet path, if pyarrow is installed)."""
+    path = Path(path)
+    columns = list(dict.fromkeys(k for row in rows for k in row))
+    if path.suffix == ".parquet":
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise SweepError(f"{path}: Parquet needs pyarrow (pip install pyarrow); write .csv instead") from None
+        pq.write_table(pa.Table.from_pylist(rows), path)
+        return path
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def load_sweep_file(path: Path) -> dict:
+    """A sweep file: `cycle`, `repeat`, `from_s`, `to_s` and a [grid] table (or [[variants]])."""
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepError(f"{path}: no such sweep file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+    unknown = set(data) - {"cycle", "repeat", "from_s", "to_s", "grid", "variants"}
+    if unknown:
+        raise SweepError(f"{path}: unknown key '{sorted(unknown)[0]}' (known: cycle, repeat, from_s, to_s, grid, variants)")
+    if ("grid" in data) == ("variants" in data):
+        raise SweepError(f"{path}: give either a [grid] table or [[variants]]")
+    return {"grid": data.get("grid", data.get("variants")), "cycle": data.get("cycle", "nedc"),
+            "repeat": data.get("repeat", 1), "t_from": data.get("from_s"), "t_to": data.get("to_s")}
