@@ -62,3 +62,26 @@ def test_our_hcu_passes_the_same_requirements(tmp_path):
     proc, junit, out = run_harness(tmp_path, selections, None)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
+
+
+def test_an_hcu_already_on_the_bus_is_judged_with_hcu_external(tmp_path):
+    """--hcu-external: the harness starts no HCU; ours, started by hand on an embedded bus, is used."""
+    from isg_hil.bus.embedded import start_embedded_bus
+
+    with start_embedded_bus(0) as bus:
+        channel = bus.config["channel"]
+        hcu = subprocess.Popen([sys.executable, "-m", "isg_hil.cli", "hcu", "--interface", "embedded", "--channel",
+                                channel, "--time-scale", SCALE], cwd=ROOT, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True)
+        try:
+            junit = tmp_path / "junit.xml"
+            proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                                   "harness/test_commands.py::test_command_periods_match_the_dbc",
+                                   "--interface", "embedded", "--channel", channel, "--hcu-external",
+                                   "--time-scale", SCALE, "--harness-out", str(tmp_path / "results"),
+                                   "--junitxml", str(junit)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+        finally:
+            hcu.terminate()
+            _, err = hcu.communicate(timeout=10)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+    assert "hcu: " in err and "cycles" in err          # it was our hand-started HCU that answered

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import itertools
-import tomllib
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
@@ -123,12 +122,9 @@ def write_table(rows: list[dict], path: Path) -> Path:
 
 def load_sweep_file(path: Path) -> dict:
     """A sweep file: `cycle`, `repeat`, `from_s`, `to_s` and a [grid] table (or [[variants]])."""
-    try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepError(f"{path}: no such sweep file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+    from isg_hil.config import read_toml
+
+    data = read_toml(Path(path), SweepError, "no such sweep file")
     unknown = set(data) - {"cycle", "repeat", "from_s", "to_s", "grid", "variants"}
     if unknown:
         raise SweepError(f"{path}: unknown key '{sorted(unknown)[0]}' (known: cycle, repeat, from_s, to_s, grid, variants)")

@@ -203,6 +203,8 @@ def run_all(quick: bool) -> dict:
     figures.update(bench_codec(200 if quick else 2000))
     figures.update(bench_bus(20_000 if quick else 100_000))
     figures.update(bench_realtime(5.0 if quick else 60.0))
+    half = bench_realtime(2.0 if quick else 60.0, 0.0005)
+    figures.update({f"rt_500us_{k[3:]}": v for k, v in half.items() if k.startswith("rt_") and k != "rt_features"})
     figures.update(bench_roundtrip(5.0 if quick else 30.0))
     figures.update(bench_offline(60.0 if quick else 1180.0))
     figures.update(bench_batch(4 if quick else 20, 10.0 if quick else 60.0))
@@ -236,6 +238,9 @@ def print_table(figures: dict) -> None:
         table.add_row(name, f"{ours:,.1f} {unit}", "-" if b is None else f"{b:,.1f} {unit}",
                       "-" if not b else f"{ours / b:.2f}")
     Console().print(table)
+    print(f"0.5 ms step: lateness p99 {figures['rt_500us_jitter_us_p99']:.1f} us (time.sleep: "
+          f"{figures['rt_500us_naive_jitter_us_p99']:.1f} us), {figures['rt_500us_deadline_misses']} misses "
+          f"of {figures['rt_500us_steps']} steps")
     print(f"deadline misses: {figures['rt_deadline_misses']} of {figures['rt_steps']} steps; "
           f"in effect: {', '.join(figures['rt_features'])}; batch N = {figures['batch_n']}")
     print(f"note: {figures['offline_note']}; {figures['batch_note']}")

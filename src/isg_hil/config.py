@@ -220,20 +220,25 @@ def default_ecus_dir() -> Path:
     return repo if repo.is_dir() else Path("ecus")
 
 
+def read_toml(path: Path, error: type[Exception], missing: str = "no such file") -> dict:
+    """A TOML file as a dict; a missing, undecodable or malformed file is `error` in one line."""
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path}: {missing}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise error(f"{path}: not a UTF-8 text file") from None
+
+
 def load_calibration(ecus_dir: Path | str | None = None) -> Calibration:
     """Load and check every calibration file of `ecus_dir`."""
     ecus_dir = Path(ecus_dir) if ecus_dir is not None else default_ecus_dir()
     parts = {}
     for name, cls in FILES.items():
         path = ecus_dir / f"{name}.toml"
-        try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: file not found (calibration of the {name.upper()} is missing)") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-        except UnicodeDecodeError:
-            raise ConfigError(f"{path}: not a UTF-8 text file") from None
+        raw = read_toml(path, ConfigError, f"file not found (calibration of the {name.upper()} is missing)")
         parts[name] = _build(cls, raw, str(path), "")
     calibration = Calibration(**parts)
     _check_consistency(calibration, ecus_dir)

@@ -159,13 +159,20 @@ def plot_run(run_dir: Path, out_dir: Path | None = None, formats: tuple[str, ...
     ax2.legend(loc="upper right", fontsize=8)
     ax.set_title("(d) battery SoC and engine speed", loc="left", fontsize=10)
 
+    written = _save(fig, out_dir, "run", formats)
+    written += plot_operating_points(run_dir, ts, out_dir, formats, baseline, time_scale)
+    return written
+
+
+def _save(fig, out_dir: Path, name: str, formats) -> list[Path]:
+    import matplotlib.pyplot as plt
+
     written = []
     for fmt in formats:
-        path = out_dir / f"run.{fmt}"
+        path = out_dir / f"{name}.{fmt}"
         fig.savefig(path, dpi=110)
         written.append(path)
     plt.close(fig)
-    written += plot_operating_points(run_dir, ts, out_dir, formats, baseline, time_scale)
     return written
 
 
@@ -212,13 +219,7 @@ def plot_operating_points(run: Path, ts: dict, out_dir: Path, formats, baseline:
     ax.set_xlim(rpm[0], rpm[-1])
     ax.set_ylim(0, torque_max.max() * 1.05)
     ax.legend(loc="upper right", fontsize=8)
-    written = []
-    for fmt in formats:
-        path = out_dir / f"operating_points.{fmt}"
-        fig.savefig(path, dpi=110)
-        written.append(path)
-    plt.close(fig)
-    return written
+    return _save(fig, out_dir, "operating_points", formats)
 
 
 def plot_trace_signals(trace: Path, contract, signals: list[str], out: Path | None, time_scale: float,

@@ -149,6 +149,14 @@ class BusView(can.Listener):
         out.update({name: data[keep, 1 + i] for i, name in enumerate(track.names)})
         return out
 
+    def record(self, seconds: float, messages: list[str] | None = None) -> dict[str, dict[str, np.ndarray]]:
+        """Wait `seconds` of simulated time and return what came in meanwhile: per message (all,
+        or `messages`) the table of its valid frames (as `table`)."""
+        start = self.now()
+        time.sleep(seconds / self.time_scale)
+        end = self.now()
+        return {name: self.table(name, start, end) for name in (messages or list(self.by_name))}
+
     def frames(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict:
         """Counts of the frames of `message` in the window: total and valid (E2E), and their times."""
         track = self.by_name[message]

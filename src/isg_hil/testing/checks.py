@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from isg_hil.config import read_toml
 from isg_hil.testing.busview import BusView
 
 
@@ -15,12 +15,7 @@ class Requirements(dict):
 
     @classmethod
     def load(cls, path: Path) -> "Requirements":
-        try:
-            return cls(tomllib.loads(Path(path).read_text(encoding="utf-8")))
-        except FileNotFoundError:
-            raise ValueError(f"{path}: no such requirements file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        return cls(read_toml(Path(path), ValueError, "no such requirements file"))
 
 
 def value_at(view: BusView, signal: str, times: np.ndarray) -> np.ndarray:

@@ -18,10 +18,10 @@ opening its contactor).
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from isg_hil.config import read_toml
 from isg_hil.cycles import CycleError, DriveCycle, load_cycle, parse_segments, sample_segments
 from isg_hil.driver import DRIVERS
 from isg_hil.driver.scripted import PedalWindow
@@ -122,12 +122,7 @@ def parse_scenario(name: str, table: dict, where: str) -> Scenario:
 
 def load_scenarios(path: Path) -> dict[str, Scenario]:
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, ScenarioError, "no such scenario file")
     out = {}
     for name, table in data.items():
         if not isinstance(table, dict):
