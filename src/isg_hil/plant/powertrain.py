@@ -184,7 +184,11 @@ def _compiled_kernel():
         import numba
     except ImportError:
         return integrate, "python"
-    return numba.njit(cache=True, nogil=True)(integrate), f"numba {numba.__version__}"
+    f8, b1 = numba.types.float64, numba.types.boolean
+    # an explicit signature compiles at import (or loads the on-disk cache), never inside a
+    # real-time loop, and casts an int argument to float instead of compiling a second version
+    signature = numba.types.Tuple((f8,) * 5 + (b1,) + (f8,) * 9)(numba.types.int64, *(f8,) * 20, b1, f8, f8, f8)
+    return numba.njit(signature, cache=True, nogil=True)(integrate), f"numba {numba.__version__}"
 
 
 KERNEL, KERNEL_NAME = _compiled_kernel()
