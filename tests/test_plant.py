@@ -107,13 +107,13 @@ def test_the_compiled_and_the_plain_python_integrator_give_the_same_run():
     """The numba kernel is the same function compiled: every logged value agrees (both paths)."""
     from isg_hil import config, sim
     from isg_hil.cycles import load_cycle
-    from isg_hil.plant.powertrain import KERNEL, integrate
+    from isg_hil.plant.powertrain import compiled_kernel, integrate
 
     cal = config.load_calibration()
     cycle = load_cycle("nedc", 0.01, 1, 0.0, 200.0)
     fast = sim.run(cycle, cal, sim.RunOptions())
     plain = sim.run(cycle, cal, sim.RunOptions(compiled_plant=False))
-    if KERNEL is integrate:
+    if compiled_kernel()[0] is integrate:
         pytest.skip("numba is not installed (or ISG_HIL_FAST=0): only the plain path exists here")
     a, b = np.array(fast.timeseries, dtype=float), np.array(plain.timeseries, dtype=float)
     assert a.shape == b.shape

@@ -29,7 +29,7 @@ def _percentiles(values_s, scale=1e6):
 def bench_offline(seconds: float) -> dict:
     from isg_hil import config, sim
     from isg_hil.cycles import load_cycle
-    from isg_hil.plant.powertrain import KERNEL_NAME
+    from isg_hil.plant.powertrain import compiled_kernel
 
     cal = config.load_calibration()
     sim.run(load_cycle("nedc", 0.01, 1, 0.0, 2.0), cal, sim.RunOptions())     # compile (or load) the kernel first
@@ -38,7 +38,7 @@ def bench_offline(seconds: float) -> dict:
     plain = sim.run(cycle, cal, sim.RunOptions(compiled_plant=False))
     return {"offline_realtime_factor": cycle.duration_s / fast.wall_s,
             "offline_baseline_realtime_factor": cycle.duration_s / plain.wall_s,
-            "offline_note": f"plant integrator: {KERNEL_NAME} vs plain Python; driver, HCU and ECUs are Python in both"}
+            "offline_note": f"plant integrator: {compiled_kernel()[1]} vs plain Python; driver, HCU and ECUs are Python in both"}
 
 
 def bench_batch(n: int, seconds: float) -> dict:

@@ -16,7 +16,7 @@ The inputs (`Actuators`) are what the plant-side ECUs command; they are held con
 controller cycle while the plant takes several steps. The steps run in `integrate`, a plain
 function of scalars because it runs a million times per drive cycle; the same equations in
 readable form live in `vehicle.py`, `engine.py` and `battery.py`, and `tests/test_plant.py` holds
-the two together. When numba is installed, `integrate` is compiled (`KERNEL`); `ISG_HIL_FAST=0`
+the two together. When numba is installed, `integrate` is compiled (`compiled_kernel()`); `ISG_HIL_FAST=0`
 keeps the plain Python one, and the tests run both (`isg-hil bench` measures one against the other).
 
 Work is accumulated with the mean speed of each step, so that the explicit-Euler energy balance
@@ -25,6 +25,7 @@ closes exactly: the kinetic energy a coasting car loses equals the road-load wor
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 
@@ -72,7 +73,7 @@ class Plant:
         self.f_s = static_friction_factor
         self.delta = stick_band
         self.dt = dt
-        self.kernel = KERNEL if compiled else integrate
+        self.kernel = compiled_kernel()[0] if compiled else integrate
 
     def advance(self, s: PlantState, a: Actuators, steps: int) -> None:
         """Integrate `steps` plant steps with the actuators held."""
@@ -116,7 +117,7 @@ class Plant:
 def integrate(steps, dt, w, v, soc, J_e, m_v, c0, c1, c2, air_k, f_roll, r_v, T_comb, T_isg, T_c, F_brk, fuel_k,
               eta_chg, eta_dis, cap_J, coupled, cap, delta, denom):
     """`steps` plant steps of eq. 1, 2, 5-8 with the inputs held (the straightforward Python loop;
-    `KERNEL` is this function compiled by numba when it is installed, see the module doc).
+    `compiled_kernel()` is this function compiled by numba when it is installed).
     Returns (omega, v, SoC, T_clt, slip, stuck, and the step's energies, fuel and distance)."""
     e_air = e_roll = e_fric = e_brk = e_clt = 0.0
     e_mot = e_gen = 0.0
@@ -176,8 +177,12 @@ def integrate(steps, dt, w, v, soc, J_e, m_v, c0, c1, c2, air_k, f_roll, r_v, T_
     return w, v, soc, T_clt, slip, stuck, e_air, e_roll, e_fric, e_brk, e_clt, e_mot, e_gen, fuel, dist
 
 
-def _compiled_kernel():
-    """`integrate` compiled by numba (cached on disk), unless ISG_HIL_FAST=0 or numba is missing."""
+@functools.cache
+def compiled_kernel():
+    """(`integrate` compiled by numba, its name), unless ISG_HIL_FAST=0 or numba is missing.
+
+    Compiled (or loaded from numba's disk cache) on the first call, i.e. when the first `Plant` is
+    built, before any loop runs; processes that build no plant (the HCU) never import numba."""
     if os.environ.get("ISG_HIL_FAST", "1") == "0":
         return integrate, "python"
     try:
@@ -190,5 +195,3 @@ def _compiled_kernel():
     signature = numba.types.Tuple((f8,) * 5 + (b1,) + (f8,) * 9)(numba.types.int64, *(f8,) * 20, b1, f8, f8, f8)
     return numba.njit(signature, cache=True, nogil=True)(integrate), f"numba {numba.__version__}"
 
-
-KERNEL, KERNEL_NAME = _compiled_kernel()
