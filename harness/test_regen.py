@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from isg_hil.signals import EngineMode, EngineState, IsgMode
-from isg_hil.testing.checks import value_at
+from isg_hil.testing.checks import envelope, value_at
 
 
 def regen_samples(run, t_from, t_to):
@@ -51,6 +51,11 @@ def test_hard_braking_fades_regen_out_and_never_stalls_the_engine(bench, require
     r = requirements["regen"]
     speed, torque, travel, _ = regen_samples(run, 0.0, 35.0)
     assert (travel > 20.0).any(), "precondition: no hard brake application seen"
+    # the HCU answers the engine speed it last heard: judge each command against the highest engine
+    # speed of the last limit_age_s (as REQ-TRQ-1 does for the torque limits)
+    mcu = run.view.table("HCU_McuCommand", 0.0, 35.0)
+    regen_t = mcu["t"][mcu["IsgMode"] == IsgMode.REGEN]
+    _, speed = envelope(run.view, "EngineSpeed", regen_t, requirements["torque"]["limit_age_s"])
     low = speed < r["fade_out_rpm"]
     assert not (low & (torque < -0.05)).any(), (
         f"REQ-REG-2: regenerative torque {torque[low].min():.1f} N m at {speed[low][np.argmin(torque[low])]:.0f} rpm, "
