@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
-SCALE = "4"       # time scale of these nested harness runs (two pytest processes share the 2 cores)
+SCALE = "3"       # time scale of these nested harness runs (two pytest processes share the 2 cores)
 
 CASES = {
     "ignore_soc_window": ("harness/test_soc.py::test_soc_stays_inside_its_window[soc_low]", "REQ-SOC-1", "SoC fell to"),
