@@ -28,11 +28,11 @@ CASES = {
 }
 
 
-def run_harness(tmp_path, selection, hcu_cmd):
+def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE):
     junit = tmp_path / "junit.xml"
     out = tmp_path / "results"
     selections = [selection] if isinstance(selection, str) else list(selection)
-    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selections, "--time-scale", SCALE,
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selections, "--time-scale", scale,
                "--harness-out", str(out), "--junitxml", str(junit)]
     if hcu_cmd:
         command += ["--hcu-cmd", hcu_cmd]
@@ -57,9 +57,10 @@ def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
 
 
 def test_our_hcu_passes_the_same_requirements(tmp_path):
-    """The same selection passes against our HCU, so each failure above is the fault's."""
+    """The same selection passes against our HCU, so each failure above is the fault's. At 2x: this
+    run needs zero command gaps, and here two pytest processes share the two cores with the bench."""
     selections = sorted({selection for selection, _, _ in CASES.values()})
-    proc, junit, out = run_harness(tmp_path, selections, None)
+    proc, junit, out = run_harness(tmp_path, selections, None, scale="2")
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
 

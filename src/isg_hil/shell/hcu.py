@@ -16,6 +16,8 @@ their last valid value, and the plant-side ECUs supervise the HCU in turn.
 
 from __future__ import annotations
 
+import gc
+
 import can
 
 from isg_hil.bus.codec import BusContract
@@ -94,6 +96,7 @@ class HcuNode:
 
     def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
         """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""
+        gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
         clock = DeadlineClock((period_s or self.cycle_s) / self.time_scale)
         clock.features = try_realtime_priority()
         clock.start()

@@ -18,6 +18,7 @@ on the other side of the bus.
 
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import dataclass
 
@@ -186,6 +187,7 @@ class PlantBench:
         self.clock = clock = DeadlineClock(dt / self.bench.time_scale, self.bench.spin_s, capacity=n * steps)
         clock.features = try_realtime_priority()
         self.wait_for_hcu()
+        gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
         started = time.perf_counter()
         clock.start()
         self.started_wall = time.time()
