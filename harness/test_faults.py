@@ -4,7 +4,6 @@ Every fault is injected on the `steady_50` scenario while the car cruises at 50 
 the ISG is in torque mode, so that a reaction is visible in the HCU's frames.
 """
 
-import numpy as np
 import pytest
 
 from isg_hil.signals import IsgMode

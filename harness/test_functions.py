@@ -1,6 +1,5 @@
 """Requirements on the hybrid functions: launch, stop-start, and driving with the battery disconnected."""
 
-import numpy as np
 import pytest
 
 from isg_hil.signals import EngineMode, EngineState, IsgMode

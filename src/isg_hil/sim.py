@@ -22,7 +22,7 @@ from isg_hil.hcu.pedal import PedalInterpreter
 from isg_hil.hcu.regen import RegenStrategy
 from isg_hil.nodes import BmsNode, BrakeNode, EmsNode, McuNode, TcuNode
 from isg_hil.plant import Actuators, Battery, EngineModel, IsgModel, Plant, PlantState, VehicleModel
-from isg_hil.signals import ClutchState, HcuCommands, IsgMode, VehicleStatus
+from isg_hil.signals import HcuCommands, IsgMode, VehicleStatus
 
 TIMESERIES_COLUMNS = (
     "t_s", "v_target_kmh", "v_kmh", "alpha", "beta", "driver_state", "gear", "engine_speed_rpm",

@@ -19,7 +19,6 @@ stopped reading) is disconnected, with a line on the server's stderr, rather tha
 
 from __future__ import annotations
 
-import errno
 import select
 import selectors
 import socket

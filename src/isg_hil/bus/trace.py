@@ -152,10 +152,7 @@ def convert_trace(source: Path, target: Path, warn=None) -> int:
         raise TraceError(f"{target}: the output would overwrite the input")
     frames = list(read_trace(source, warn))          # read all first: a corrupt input writes nothing
     integer_channels = target.suffix.lower() in (".asc", ".blf")
-    try:
-        writer = TraceWriter(target, flush_every_s=1.0)
-    except TraceError:
-        raise
+    writer = TraceWriter(target, flush_every_s=1.0)
     try:
         for msg in frames:
             if integer_channels and not isinstance(msg.channel, int):
