@@ -8,6 +8,7 @@ import warnings
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from cantools.autosar.end_to_end import compute_profile2_crc
 
 from isg_hil.bus.codec import BusContract, ContractError, default_dbc
 from isg_hil.bus.supervision import MessageSupervisor
@@ -75,6 +76,15 @@ def test_crc_detects_a_flipped_bit_and_the_counter_is_in_bits_8_to_11():
     corrupt = bytearray(payload)
     corrupt[3] ^= 0x10
     assert not codec.crc_ok(bytes(corrupt))
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.sampled_from(CONTRACT.status + CONTRACT.commands), st.data())
+def test_the_table_crc_is_the_cantools_profile_2_crc(codec, data):
+    payload = data.draw(st.binary(min_size=codec.length, max_size=codec.length))
+    assert codec.crc(payload) == compute_profile2_crc(payload, codec.data_id)
+    encoded = codec.encode(VehicleStatus() if codec.sender != "HCU" else HcuCommands(), data.draw(st.integers(0, 15)))
+    assert encoded[0] == compute_profile2_crc(encoded, codec.data_id)
 
 
 @settings(max_examples=300, deadline=None)

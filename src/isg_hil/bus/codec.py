@@ -19,8 +19,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import cantools
-from cantools.autosar.end_to_end import compute_profile2_crc
 
+from isg_hil.bus.e2e import Profile2Crc
 from isg_hil.signals import HcuCommands, VehicleStatus
 
 
@@ -75,6 +75,7 @@ class MessageCodec:
         self.data_id: int = int(message.dbc.attributes["E2EDataID"].value)
         self.hold_last_on_timeout: bool = _attribute(message, "SafeStateOnTimeout") == "HoldLastValid"
         self.bindings = bindings
+        self.crc = Profile2Crc(self.data_id, self.length)    # = cantools' compute_profile2_crc, by table
         self.crc_signal = f"{self.name}_CRC"
         self.counter_signal = f"{self.name}_Counter"
         self._raw = {self.crc_signal: 0, self.counter_signal: 0}
@@ -91,11 +92,11 @@ class MessageCodec:
             data[b.signal] = b.minimum if value < b.minimum else b.maximum if value > b.maximum else value
         data[self.counter_signal] = counter % COUNTER_MODULO
         payload = bytearray(self.message.encode(data, scaling=True, padding=False, strict=False))
-        payload[0] = compute_profile2_crc(bytes(payload), self.data_id)
+        payload[0] = self.crc(payload)
         return bytes(payload)
 
     def crc_ok(self, payload: bytes) -> bool:
-        return len(payload) == self.length and payload[0] == compute_profile2_crc(payload, self.data_id)
+        return len(payload) == self.length and payload[0] == self.crc(payload)
 
     @staticmethod
     def counter(payload: bytes) -> int:
