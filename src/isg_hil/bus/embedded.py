@@ -95,6 +95,9 @@ def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
 
 def serve(port: int) -> int:
     from isg_hil.bus.relay import RelayServer
+    from isg_hil.realtime.loop import try_realtime_priority
+
+    try_realtime_priority()       # the relay must forward a frame as soon as it arrives, like the plant and the HCU
 
     try:
         server = RelayServer(port)

@@ -4,7 +4,7 @@ The n-th step is due at `t0 + n * period` on `time.perf_counter` (monotonic), so
 accumulate. Waiting sleeps until `spin_s` before the deadline, then spins: `time.sleep` alone wakes
 a few hundred microseconds late on Linux, the spin takes that error away at the cost of a little CPU
 (at most a tenth of the period: at a high time scale the HCU and the bus need the cores more
-than the plant needs a sharp start).
+than the plant needs a sharp start). `try_realtime_priority` adds SCHED_FIFO where permitted.
 A late step is not skipped (simulated time stays exact); later steps run back to back until the
 loop has caught up. The lateness of each step's start is recorded for the jitter statistics; a step
 that starts a whole period or more late is a deadline miss.
@@ -50,19 +50,30 @@ def reduce_timer_slack() -> bool:
         return False
 
 
+REALTIME_PRIORITY = 10   # SCHED_FIFO priority: above every normal task, below the kernel's own threads (50+)
+
+
 def try_realtime_priority() -> list[str]:
-    """Use what the OS permits: 1 us timer slack, and SCHED_FIFO when `ISG_HIL_SCHED_FIFO=1`.
+    """Use what the OS permits: 1 us timer slack and SCHED_FIFO, unless `ISG_HIL_SCHED_FIFO=0`.
+
+    SCHED_FIFO matters most at a high time scale: three busy processes (plant, HCU, bus relay)
+    share two cores, and under the normal scheduler a woken process can wait a few milliseconds
+    for its core, which at 10x is already the 3-cycle command timeout. A FIFO task runs as soon
+    as it wakes. The loops sleep most of each period, and Linux keeps 5 % of every core for
+    normal tasks anyway (sched_rt_runtime_us), so this cannot lock a machine up.
+    SCHED_RESET_ON_FORK: children (a dashboard, somebody's `--hcu-cmd`) start as normal tasks.
 
     Returns what is in effect, for the summary."""
     features = ["absolute deadlines", "sleep then spin"]
     if sys.platform == "linux" and reduce_timer_slack():
         features.append("timer slack 1 us")
-    if os.environ.get("ISG_HIL_SCHED_FIFO") == "1" and hasattr(os, "sched_setscheduler"):
+    if os.environ.get("ISG_HIL_SCHED_FIFO", "1") != "0" and hasattr(os, "sched_setscheduler"):
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-            features.append("SCHED_FIFO 10")
-        except (PermissionError, OSError):
-            features.append("SCHED_FIFO refused")
+            policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+            os.sched_setscheduler(0, policy, os.sched_param(REALTIME_PRIORITY))
+            features.append(f"SCHED_FIFO {REALTIME_PRIORITY}")
+        except OSError:
+            features.append("SCHED_FIFO not permitted")
     return features
 
 
