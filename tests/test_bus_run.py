@@ -20,7 +20,7 @@ import pytest
 from isg_hil.bus.codec import BusContract, default_dbc
 
 ISG_HIL = [sys.executable, "-m", "isg_hil.cli"]
-SCALE = 5.0
+SCALE = 10.0
 
 
 def speeds(run_dir: Path) -> np.ndarray:
@@ -45,11 +45,10 @@ def hcu_children(parent_pid: int) -> list[int]:
 
 @pytest.fixture(scope="module")
 def bus_run(tmp_path_factory):
-    """`isg-hil run` over 0-200 s at time scale 5, watched from outside while it runs.
+    """`isg-hil run` over 0-200 s at time scale 10 (the issue's command), watched from outside while it runs.
 
-    The issue asks for time scale 10; on this 2-core machine the three processes do not hold it
-    (the plant's median frame period came out 6 % short, catching up after late steps), so the
-    test runs at the highest scale measured to hold. README, "The bus", gives the figures."""
+    On this 2-core machine 10x holds with SCHED_FIFO for the three processes (the default where
+    permitted); README, "The bus", gives the figures."""
     base = tmp_path_factory.mktemp("bus")
     out, trace = base / "D", base / "T.log"
     proc = subprocess.Popen(ISG_HIL + ["run", "--cycle", "nedc", "--from", "0", "--to", "200", "--time-scale", str(SCALE),
@@ -120,16 +119,16 @@ def start_hcu(env, scale):
 
 def test_killing_the_hcu_puts_the_plant_in_its_safe_state_and_a_new_hcu_recovers(tmp_path):
     env = {**os.environ, "ISG_HIL_EMBEDDED_PORT": str(50000 + os.getpid() % 10000)}
-    scale = "4"
+    scale = "8"
     plant = subprocess.Popen(ISG_HIL + ["plant", "--cycle", "nedc", "--from", "0", "--to", "60", "--time-scale", scale,
                                         "--out", str(tmp_path / "D"), "--no-ui"], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)                                   # the plant brings up the embedded bus
     first = start_hcu(env, scale)
-    time.sleep(3.0)                                   # about 12 s of the cycle with the first HCU
+    time.sleep(1.5)                                   # about 12 s of the cycle with the first HCU
     first.send_signal(signal.SIGKILL)
     first.wait()
-    time.sleep(1.0)                                   # about 4 s of the cycle with no HCU at all
+    time.sleep(0.5)                                   # at least 4 s of the cycle with no HCU at all
     second = start_hcu(env, scale)
     stdout, stderr = plant.communicate(timeout=120)
     second.send_signal(signal.SIGTERM)

@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
-SCALE = "3"       # time scale of these nested harness runs (two pytest processes share the 2 cores)
+SCALE = "5"       # time scale of these nested harness runs (CI runs the harness itself at 5x; 8x measured to pass)
 
 CASES = {
     "ignore_soc_window": ("harness/test_soc.py::test_soc_stays_inside_its_window[soc_low]", "REQ-SOC-1", "SoC fell to"),
@@ -57,30 +57,29 @@ def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
 
 
 def test_our_hcu_passes_the_same_requirements(tmp_path):
-    """The same selection passes against our HCU, so each failure above is the fault's. At 2x: this
-    run needs zero command gaps, and here two pytest processes share the two cores with the bench."""
+    """The same selection passes against our HCU, so each failure above is the fault's."""
     selections = sorted({selection for selection, _, _ in CASES.values()})
-    proc, junit, out = run_harness(tmp_path, selections, None, scale="2")
+    proc, junit, out = run_harness(tmp_path, selections, None)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
 
 
 def test_an_hcu_already_on_the_bus_is_judged_with_hcu_external(tmp_path):
     """--hcu-external: the harness starts no HCU; ours, started by hand on an embedded bus, is used.
-    At 2x: this checks the mechanism; five processes share the two cores here."""
+    At 4x: this checks the mechanism; five processes share the two cores here."""
     from isg_hil.bus.embedded import start_embedded_bus
 
     with start_embedded_bus(0) as bus:
         channel = bus.config["channel"]
         hcu = subprocess.Popen([sys.executable, "-m", "isg_hil.cli", "hcu", "--interface", "embedded", "--channel",
-                                channel, "--time-scale", "2"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                                channel, "--time-scale", "4"], cwd=ROOT, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True)
         try:
             junit = tmp_path / "junit.xml"
             proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                                    "harness/test_commands.py::test_command_periods_match_the_dbc",
                                    "--interface", "embedded", "--channel", channel, "--hcu-external",
-                                   "--time-scale", "2", "--harness-out", str(tmp_path / "results"),
+                                   "--time-scale", "4", "--harness-out", str(tmp_path / "results"),
                                    "--junitxml", str(junit)], cwd=ROOT, capture_output=True, text=True, timeout=300)
         finally:
             hcu.terminate()

@@ -53,7 +53,7 @@ def reduce_timer_slack() -> bool:
 REALTIME_PRIORITY = 10   # SCHED_FIFO priority: above every normal task, below the kernel's own threads (50+)
 
 
-def try_realtime_priority() -> list[str]:
+def try_realtime_priority(priority: int = REALTIME_PRIORITY) -> list[str]:
     """Use what the OS permits: 1 us timer slack and SCHED_FIFO, unless `ISG_HIL_SCHED_FIFO=0`.
 
     SCHED_FIFO matters most at a high time scale: three busy processes (plant, HCU, bus relay)
@@ -70,8 +70,8 @@ def try_realtime_priority() -> list[str]:
     if os.environ.get("ISG_HIL_SCHED_FIFO", "1") != "0" and hasattr(os, "sched_setscheduler"):
         try:
             policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
-            os.sched_setscheduler(0, policy, os.sched_param(REALTIME_PRIORITY))
-            features.append(f"SCHED_FIFO {REALTIME_PRIORITY}")
+            os.sched_setscheduler(0, policy, os.sched_param(priority))
+            features.append(f"SCHED_FIFO {priority}")
         except OSError:
             features.append("SCHED_FIFO not permitted")
     return features
