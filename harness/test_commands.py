@@ -24,6 +24,9 @@ def test_command_periods_match_the_dbc(bench, requirements):
 
 @pytest.mark.requirement("REQ-COM-2", "command frames carry valid CRCs and alive counters")
 def test_command_frames_carry_valid_crcs_and_counters(bench):
+    """E2E protection only. Missing frames are REQ-COM-1's, judged on the HCU's own send times:
+    the plant's timeout counter also counts the bench's own overruns (a plant step late by a few
+    milliseconds at 5x is several cycles), which are not the HCU's fault."""
     run = bench.start("launch_from_standstill")
     summary = run.wait_done()
     for message in COMMANDS:
@@ -31,9 +34,8 @@ def test_command_frames_carry_valid_crcs_and_counters(bench):
         assert sup.crc_errors == 0, f"REQ-COM-2: {message}: {sup.crc_errors} frames with a wrong CRC"
         assert sup.counter_errors == 0, f"REQ-COM-2: {message}: {sup.counter_errors} frames with a repeated counter"
         assert sup.length_errors == 0, f"REQ-COM-2: {message}: {sup.length_errors} frames of the wrong length"
-    assert summary["bus"]["e2e_errors"] == 0 and summary["bus"]["timeouts"] == 0, (
-        f"REQ-COM-2: the plant-side ECUs counted {summary['bus']['e2e_errors']} E2E errors and "
-        f"{summary['bus']['timeouts']} timeouts")
+    assert summary["bus"]["e2e_errors"] == 0, (
+        f"REQ-COM-2: the plant-side ECUs counted {summary['bus']['e2e_errors']} E2E errors")
 
 
 @pytest.mark.requirement("REQ-TRQ-1", "torque requests stay within the limits the EMS and MCU report")
