@@ -45,10 +45,15 @@ def test_figure_7_reg1_recovers_at_least_reg2():
     assert summary_of(regen="reg1")["energy_kJ"]["regen"] >= summary_of(regen="reg2")["energy_kJ"]["regen"] > 0
 
 
-@pytest.mark.xfail(strict=True, reason="not reached: REG3 phase 1 also regenerates while coasting, REG1/REG2 only "
-                                        "while braking (README, Figure 7)")
 def test_figure_7_reg2_recovers_at_least_reg3():
     assert summary_of(regen="reg2")["energy_kJ"]["regen"] >= summary_of(regen="reg3")["energy_kJ"]["regen"]
+
+
+@pytest.mark.parametrize("driver", ["lookahead", "pi"])
+def test_brake_travel_regeneration_without_a_speed_fade_never_stalls_the_engine(driver):
+    """REG1 is limited by the ISG capacity only; regenerating only with the clutch locked keeps
+    the engine from stalling (the PI driver brakes hardest and most often)."""
+    assert summary_of(regen="reg1", driver=driver)["engine_stalls"] == 0
 
 
 def test_soc_balance_over_five_nedcs(cal):

@@ -1,11 +1,14 @@
 """Regenerative braking strategies of section 3.
 
-REG1: the brake pedal travel sizes the regenerative torque, limited by the ISG capacity.
+REG1: the brake pedal travel sizes the regenerative torque, "only limited by the ISG machine
+      torque capacity" (the paper's words).
 REG2: REG1, also limited by the allowed depth of discharge (10 %).
 REG3: the engine speed sizes it (figure 6): phase 1 when the gas pedal is released, phase 2 when
       the brake switch is on; ISG capacity and DoD limited. It never reads the brake pedal travel.
-All three fade out towards low engine speed so that the engine cannot stall.
-Torques returned are <= 0 (generating).
+      Its curves fall to zero towards 1000 rpm so that the engine cannot stall.
+REG1/REG2 need no such fade: the HCU asks for regeneration only while the clutch is locked, when
+the wheels hold the engine speed, and drops it the cycle the clutch opens (`HcuStrategy.step`;
+no stall over the NEDC with either driver). Torques returned are <= 0 (generating).
 """
 
 from __future__ import annotations
@@ -21,14 +24,10 @@ class RegenStrategy:
         speeds = [n * RPM for n in r.speed_rpm]
         self.phase1 = Curve(speeds, r.phase1_Nm)
         self.phase2 = Curve(speeds, r.phase2_Nm)
-        self.fade_from, self.fade_to = speeds[0], speeds[1]
         self.pedal_gain = r.pedal_gain
         self.brake_force_max = brake_force_max
         self.dod_top = hcu.soc.low + hcu.soc.dod_limit
         self.dod_taper = hcu.soc.dod_taper
-
-    def stall_fade(self, omega: float) -> float:
-        return min(1.0, max(0.0, (omega - self.fade_from) / (self.fade_to - self.fade_from)))
 
     def dod_factor(self, soc: float) -> float:
         """1 well inside the DoD window, falling to 0 at its top (REG2, REG3)."""
@@ -42,7 +41,7 @@ class RegenStrategy:
         if self.mode == "reg3":
             wanted = self.phase2(omega) if brake_switch else self.phase1(omega)
         elif beta > 0.0 and speed_ratio > 0.0:
-            wanted = self.pedal_gain * beta * self.brake_force_max / speed_ratio * self.stall_fade(omega)
+            wanted = self.pedal_gain * beta * self.brake_force_max / speed_ratio
         else:
             wanted = 0.0
         limited = min(wanted, generator_limit)
