@@ -151,3 +151,14 @@ def test_killing_the_hcu_puts_the_plant_in_its_safe_state_and_a_new_hcu_recovers
     gaps = np.diff(stamps)
     assert gaps.max() >= 0.5                          # the silence, in wall seconds, visible in the trace
     assert len(stamps) - int(gaps.argmax()) > 500     # and the second HCU commanded after it (recovery)
+
+
+def test_without_sched_fifo_a_high_time_scale_is_warned_about_and_summarised(tmp_path):
+    env = {**os.environ, "ISG_HIL_SCHED_FIFO": "0"}
+    done = subprocess.run(ISG_HIL + ["run", "--cycle", "nedc", "--from", "0", "--to", "3", "--time-scale", "8",
+                                     "--out", str(tmp_path / "D"), "--no-ui"], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "warning: time scale 8 without SCHED_FIFO" in done.stderr
+    features = json.loads((tmp_path / "D" / "summary.json").read_text())["bus"]["loop"]["realtime"]
+    assert not any(f.startswith("SCHED_FIFO") for f in features)

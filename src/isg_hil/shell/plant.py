@@ -19,6 +19,7 @@ on the other side of the bus.
 from __future__ import annotations
 
 import gc
+import sys
 import time
 from dataclasses import dataclass
 
@@ -35,6 +36,9 @@ from isg_hil.realtime import DeadlineClock
 from isg_hil.realtime.loop import try_realtime_priority
 from isg_hil.shell.common import BenchError, MessageBook, StopFlag, frame
 from isg_hil.signals import VehicleStatus
+
+
+SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (README, "The bus")
 
 
 @dataclass
@@ -186,6 +190,11 @@ class PlantBench:
         n = len(self.cycle.speed_m_s)
         self.clock = clock = DeadlineClock(dt / self.bench.time_scale, self.bench.spin_s, capacity=n * steps)
         clock.features = try_realtime_priority()
+        if self.bench.time_scale > SCALE_HELD_WITHOUT_FIFO and not any(f.startswith("SCHED_FIFO ") and
+                                                                       f.split()[-1].isdigit() for f in clock.features):
+            print(f"isg-hil: warning: time scale {self.bench.time_scale:g} without SCHED_FIFO "
+                  f"({', '.join(clock.features[2:]) or 'normal scheduling'}): on two cores expect HCU timeouts "
+                  f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
         self.wait_for_hcu()
         gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
         started = time.perf_counter()
