@@ -103,6 +103,10 @@ class DeadlineClock:
         now = time.perf_counter()
         if now < due - self.spin:
             time.sleep(due - self.spin - now)
+        elif now >= due:
+            # late: the step runs at once, but first lets any peer of the same priority run (under
+            # SCHED_FIFO a loop catching up would otherwise keep its core from the HCU and the relay)
+            os.sched_yield()
         while True:
             now = time.perf_counter()
             if now >= due:
