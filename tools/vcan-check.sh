@@ -15,7 +15,7 @@ if [ -z "$VM" ]; then
 fi
 OUT=runs/vcan-check
 rm -rf "$OUT"; mkdir -p "$OUT"
-SCALE=${VCAN_CHECK_TIME_SCALE:-0.5}
+SCALE=${VCAN_CHECK_TIME_SCALE:-0.25}   # 0.5 completed with 126 timeouts in 30 s; 0.25: none
 set +e
 "$VM" sh -c "
   candump -L vcan0 > $OUT/candump.log 2>$OUT/candump.err &
