@@ -51,6 +51,11 @@ def reduce_timer_slack() -> bool:
 
 
 REALTIME_PRIORITY = 10   # SCHED_FIFO priority: above every normal task, below the kernel's own threads (50+)
+FIFO_REFUSED = "SCHED_FIFO not permitted"
+
+
+def sched_fifo_in_effect(features: list[str]) -> bool:
+    return any(f.startswith("SCHED_FIFO") and f != FIFO_REFUSED for f in features)
 
 
 def try_realtime_priority(priority: int = REALTIME_PRIORITY) -> list[str]:
@@ -73,7 +78,7 @@ def try_realtime_priority(priority: int = REALTIME_PRIORITY) -> list[str]:
             os.sched_setscheduler(0, policy, os.sched_param(priority))
             features.append(f"SCHED_FIFO {priority}")
         except OSError:
-            features.append("SCHED_FIFO not permitted")
+            features.append(FIFO_REFUSED)
     return features
 
 

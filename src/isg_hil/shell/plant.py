@@ -33,7 +33,7 @@ from isg_hil.cycles import DriveCycle
 from isg_hil.driver.base import DriverOutput, PedalLag, Perception
 from isg_hil.plant import Actuators
 from isg_hil.realtime import DeadlineClock
-from isg_hil.realtime.loop import try_realtime_priority
+from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
 from isg_hil.shell.common import BenchError, MessageBook, StopFlag, frame
 from isg_hil.signals import VehicleStatus
 
@@ -190,8 +190,7 @@ class PlantBench:
         n = len(self.cycle.speed_m_s)
         self.clock = clock = DeadlineClock(dt / self.bench.time_scale, self.bench.spin_s, capacity=n * steps)
         clock.features = try_realtime_priority()
-        if self.bench.time_scale > SCALE_HELD_WITHOUT_FIFO and not any(f.startswith("SCHED_FIFO ") and
-                                                                       f.split()[-1].isdigit() for f in clock.features):
+        if self.bench.time_scale > SCALE_HELD_WITHOUT_FIFO and not sched_fifo_in_effect(clock.features):
             print(f"isg-hil: warning: time scale {self.bench.time_scale:g} without SCHED_FIFO "
                   f"({', '.join(clock.features[2:]) or 'normal scheduling'}): on two cores expect HCU timeouts "
                   f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
