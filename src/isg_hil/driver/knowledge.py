@@ -25,6 +25,7 @@ class DriverKnowledge:
         self.idle_speed = idle_speed
         self.m_star = [vehicle.total_equivalent_mass(g) for g in range(len(vehicle.gear_ratios) + 1)]
         self.ratio = [vehicle.speed_ratio(g) for g in range(len(vehicle.gear_ratios) + 1)]
+        self._thresholds: dict[tuple[float, int], tuple[float, float, float]] = {}
 
     def max_torque(self, omega: float) -> float:
         """T_isg^max(omega) + T_ice^max(omega) (eq. 44), at least at idle speed."""
@@ -71,7 +72,17 @@ class DriverKnowledge:
         return torque
 
     def thresholds(self, v_d: float, gear: int) -> tuple[float, float, float]:
-        """(v_pass, v1_reg, v_reg) of eq. 46, 48, 47 (m/s^2) at the desired speed, `gear` 0 if declutched."""
+        """(v_pass, v1_reg, v_reg) of eq. 46, 48, 47 (m/s^2) at the desired speed, `gear` 0 if declutched.
+
+        They depend on the drive cycle's (v_d, gear) only, which repeat (cruises, the four ECE-15s,
+        repeated cycles), so each pair is computed once."""
+        key = (v_d, gear)
+        cached = self._thresholds.get(key)
+        if cached is None:
+            cached = self._thresholds[key] = self._compute_thresholds(v_d, gear)
+        return cached
+
+    def _compute_thresholds(self, v_d: float, gear: int) -> tuple[float, float, float]:
         m_star = self.m_star[gear]
         r_v = self.ratio[gear]
         passive = -self.vehicle.road_load(v_d) / m_star
