@@ -23,7 +23,9 @@ ISG_HIL = [sys.executable, "-m", "isg_hil.cli"]
 
 
 def sched_fifo_permitted() -> bool:
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))"
+    """What the plant process will get: asked through the project's own `try_realtime_priority`."""
+    probe = ("import sys; from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority; "
+             "sys.exit(0 if sched_fifo_in_effect(try_realtime_priority()) else 1)")
     return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
 
 

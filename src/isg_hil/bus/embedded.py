@@ -95,11 +95,11 @@ def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
 
 def serve(port: int) -> int:
     from isg_hil.bus.relay import RelayServer
-    from isg_hil.realtime.loop import REALTIME_PRIORITY, try_realtime_priority
+    from isg_hil.realtime.loop import try_realtime_priority
 
     # the same priority as the plant and the HCU: one above them was measured worse at 10x (it
     # preempts them for every frame: 0-256 timeouts in NEDC 0-300 s against 0 in three runs)
-    try_realtime_priority(REALTIME_PRIORITY)
+    try_realtime_priority()
 
     try:
         server = RelayServer(port)

@@ -58,7 +58,7 @@ def sched_fifo_in_effect(features: list[str]) -> bool:
     return any(f.startswith("SCHED_FIFO") and f != FIFO_REFUSED for f in features)
 
 
-def try_realtime_priority(priority: int = REALTIME_PRIORITY) -> list[str]:
+def try_realtime_priority() -> list[str]:
     """Use what the OS permits: 1 us timer slack and SCHED_FIFO, unless `ISG_HIL_SCHED_FIFO=0`.
 
     SCHED_FIFO matters most at a high time scale: three busy processes (plant, HCU, bus relay)
@@ -75,8 +75,8 @@ def try_realtime_priority(priority: int = REALTIME_PRIORITY) -> list[str]:
     if os.environ.get("ISG_HIL_SCHED_FIFO", "1") != "0" and hasattr(os, "sched_setscheduler"):
         try:
             policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
-            os.sched_setscheduler(0, policy, os.sched_param(priority))
-            features.append(f"SCHED_FIFO {priority}")
+            os.sched_setscheduler(0, policy, os.sched_param(REALTIME_PRIORITY))
+            features.append(f"SCHED_FIFO {REALTIME_PRIORITY}")
         except OSError:
             features.append(FIFO_REFUSED)
     return features

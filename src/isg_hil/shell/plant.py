@@ -192,7 +192,7 @@ class PlantBench:
         clock.features = try_realtime_priority()
         if self.bench.time_scale > SCALE_HELD_WITHOUT_FIFO and not sched_fifo_in_effect(clock.features):
             print(f"isg-hil: warning: time scale {self.bench.time_scale:g} without SCHED_FIFO "
-                  f"({', '.join(clock.features[2:]) or 'normal scheduling'}): on two cores expect HCU timeouts "
+                  f"(in effect: {', '.join(clock.features)}): on two cores expect HCU timeouts "
                   f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
         self.wait_for_hcu()
         gc.freeze()           # a full collection must not scan the set-up's objects inside the loop

@@ -31,7 +31,6 @@ from collections import deque
 from dataclasses import asdict, dataclass, field
 
 import can
-from cantools.autosar.end_to_end import compute_profile2_crc
 
 from isg_hil.bus.codec import COUNTER_MODULO, BusContract
 
@@ -193,12 +192,12 @@ class FaultInjector:
                 if active.frozen_counter is None:
                     active.frozen_counter = (codec.counter(bytes(data)) - 1) % COUNTER_MODULO
                 data[1] = (data[1] & 0xF0) | active.frozen_counter
-                data[0] = compute_profile2_crc(bytes(data), codec.data_id)
+                data[0] = codec.crc(data)
             elif kind == "out_of_range":
                 values = codec.message.decode(bytes(data), decode_choices=False)
                 values[fault.signal] = fault.value
                 data = bytearray(codec.message.encode(values, strict=False))
-                data[0] = compute_profile2_crc(bytes(data), codec.data_id)
+                data[0] = codec.crc(data)
             elif kind == "wrong_length":
                 data = (data + bytearray(8))[:fault.length]
             msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(data), dlc=len(data),
