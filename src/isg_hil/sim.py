@@ -48,6 +48,7 @@ class RunOptions:
     log_every_s: float = 0.05
     soc_initial: float | None = None
     compiled_plant: bool = True       # the numba-compiled plant integrator if numba is installed (False: plain Python)
+    compiled_loop: bool = True        # the whole closed loop compiled (isg_hil.kernel) where numba allows; False: Python
 
 
 @dataclass
@@ -218,8 +219,17 @@ class Recorder:
 
 def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
         progress: Callable[[float], None] | None = None) -> RunResult:
-    """Drive `cycle` closed loop as fast as the CPU allows."""
+    """Drive `cycle` closed loop as fast as the CPU allows: on the compiled loop (`isg_hil.kernel`)
+    when it can, else on the Python classes below (the definition and the benchmark baseline)."""
     check_cycle_sampling(cycle, opts)
+    if opts.compiled_loop and opts.compiled_plant:
+        from isg_hil import kernel
+
+        build_car(cal, opts)               # the option checks (one-line errors) of the Python loop
+        if kernel.usable(cal, opts):
+            if opts.driver not in ("pi", "lookahead"):
+                raise SimulationError(f"unknown driver '{opts.driver}' (known: pi, lookahead)")
+            return kernel.run(cycle, cal, opts, progress)
     car = build_car(cal, opts)
     hcu = build_hcu(cal, opts)
     driver = build_driver(opts.driver, cycle, cal, car.knowledge, opts.cycle_s)
