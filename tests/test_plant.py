@@ -104,15 +104,15 @@ def test_fuel_model_and_eline(cal):
 
 
 def test_the_compiled_and_the_plain_python_integrator_give_the_same_run():
-    """The numba kernel is the same function compiled: every logged value agrees (both paths)."""
+    """The numba integrator is the same function compiled: every logged value of the Python loop agrees."""
     from isg_hil import config, sim
     from isg_hil.cycles import load_cycle
     from isg_hil.plant.powertrain import compiled_kernel, integrate
 
     cal = config.load_calibration()
     cycle = load_cycle("nedc", 0.01, 1, 0.0, 200.0)
-    fast = sim.run(cycle, cal, sim.RunOptions())
-    plain = sim.run(cycle, cal, sim.RunOptions(compiled_plant=False))
+    fast = sim.run(cycle, cal, sim.RunOptions(compiled_loop=False))
+    plain = sim.run(cycle, cal, sim.RunOptions(compiled_loop=False, compiled_plant=False))
     if compiled_kernel()[0] is integrate:
         pytest.skip("numba is not installed (or ISG_HIL_FAST=0): only the plain path exists here")
     a, b = np.array(fast.timeseries, dtype=float), np.array(plain.timeseries, dtype=float)

@@ -46,3 +46,26 @@ def test_a_local_dask_cluster_runs_the_sweep():
 def test_a_bad_variant_is_refused_before_anything_runs(grid, words):
     with pytest.raises((SweepError, ConfigError), match=words):
         isg_hil.sweep(grid, t_to=5.0)
+
+
+def test_the_compiled_rows_are_the_python_loops_rows():
+    """The compiled sweep computes its figures as it goes; `metrics` on the Python loop's log is the definition."""
+    grid = [{"soc": 0.45, "driver": "pi"}, {"vehicle.mass_kg": 1450.0, "regen": "reg1"},
+            {"driver.lookahead.lookahead_time_s": 2.0, "dt": 0.005}, {"variant": "base16"}]
+    compiled = isg_hil.sweep(grid, t_from=0.0, t_to=200.0)
+    python = isg_hil.sweep(grid, t_from=0.0, t_to=200.0, compiled=False)
+    assert len(compiled) == len(python) == 4
+    for a, b in zip(compiled, python):
+        a, b = dict(a), dict(b)
+        assert a.pop("realtime_factor") > 10 * b.pop("realtime_factor")
+        assert a.keys() == b.keys()
+        for key in a:
+            assert a[key] == (pytest.approx(b[key], rel=1e-9, abs=1e-12) if isinstance(b[key], float) else b[key]), key
+        assert b["pedal_switches"] > 0 and b["regen_kJ"] >= 0 and b["distance_km"] > 0.9
+
+
+def test_a_plant_step_that_does_not_divide_the_cycle_is_refused():
+    with pytest.raises(SweepError, match="variant 0: --dt 0.003 s must divide"):
+        isg_hil.sweep({"dt": [0.003]}, t_to=5.0)
+    with pytest.raises(SweepError, match="not a number"):
+        isg_hil.sweep({"dt": ["fast"]}, t_to=5.0)

@@ -3,25 +3,30 @@
     rows = isg_hil.sweep({"soc": [0.5, 0.6], "vehicle.mass_kg": [1300, 1500]}, cycle="nedc", t_to=60)
 
 A grid is a mapping of parameter to values (every combination is run) or a list of mappings (one
-variant each). Parameters are `soc` (initial SoC), `driver`, `regen`, `variant`, or any
-calibration value by its dotted key in `ecus/` (`vehicle.mass_kg`, `vehicle.drag_coefficient`,
-`hcu.soc.k_low`, `driver.lookahead.lookahead_time_s` for the paper's t_ad, ...), checked against its
-physical range like a calibration file. `executor` is any `concurrent.futures.Executor`: a
-`ProcessPoolExecutor` for the cores of one machine, or `distributed.Client(...).get_executor()`
-to spread a large sweep over a Dask cluster. Each variant is the offline closed loop (compiled
-plant integrator, Python controllers), so a sweep runs at about 600 simulated s per wall s per
-core; the vectorised sweep that issue 5 asks for (10^6 per core) does not exist yet.
+variant each). Parameters are `soc` (initial SoC), `driver`, `regen`, `variant`, `dt` (the plant
+step), or any calibration value by its dotted key in `ecus/` (`vehicle.mass_kg`,
+`vehicle.drag_coefficient`, `hcu.soc.k_low`, `driver.lookahead.lookahead_time_s` for the paper's
+t_ad, ...), checked against its physical range like a calibration file. `executor` is any
+`concurrent.futures.Executor`: a `ProcessPoolExecutor` for the cores of one machine, or
+`distributed.Client(...).get_executor()` to spread a large sweep over a Dask cluster; variants go
+to it in chunks, so that a thousand short variants do not pay a thousand task round trips.
+
+Each variant runs on the compiled closed loop (`isg_hil.kernel`), which computes a row's figures
+as it goes instead of logging every cycle (`compiled=False`: the Python loop and `metrics`, the
+definition the compiled rows are tested against).
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import itertools
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
-RUN_KEYS = {"soc", "driver", "regen", "variant"}
+RUN_KEYS = {"soc", "driver", "regen", "variant", "dt"}
+CHUNK = 16                     # variants per executor task
 ROW_FIGURES = ("distance_km", "fuel_l_per_100km", "soc_end", "regen_kJ", "speed_rms_kmh", "pedal_switches",
                "outside_tolerance_s", "realtime_factor")
 
@@ -38,7 +43,8 @@ class Variant:
     repeat: int
     t_from: float | None
     t_to: float | None
-    ecus: str | None
+    calibration: object          # the sweep's base `config.Calibration`, loaded once
+    compiled: bool = True
 
 
 def variants_of(grid) -> list[dict]:
@@ -55,17 +61,35 @@ def variants_of(grid) -> list[dict]:
     raise SweepError("a grid is a mapping of parameter -> list of values, or a non-empty list of mappings")
 
 
-def run_variant(variant: Variant) -> dict:
-    """One closed-loop run; its summary row (module level, so that executors can pickle it)."""
-    from isg_hil import config, metrics, sim
-    from isg_hil.cycles import load_cycle
+def _options(variant: Variant):
+    from isg_hil import sim
 
     run = {k: v for k, v in variant.params.items() if k in RUN_KEYS}
+    return sim.RunOptions(driver=run.get("driver", "lookahead"), regen=run.get("regen", "reg3"),
+                          variant=run.get("variant", "torquesplit"), soc_initial=run.get("soc"),
+                          dt=run.get("dt", sim.RunOptions.dt), compiled_loop=variant.compiled)
+
+
+@functools.lru_cache(maxsize=8)
+def _cycle_and_band(name: str, cycle_s: float, repeat: int, t_from, t_to):
+    """The drive cycle and its tolerance band (km/h), the same for every variant of a sweep."""
+    from isg_hil import metrics
+    from isg_hil.cycles import load_cycle
+
+    cycle = load_cycle(name, cycle_s, repeat, t_from, t_to)
+    return cycle, metrics.tolerance_band(cycle.speed_m_s * 3.6, cycle_s)
+
+
+def run_variant(variant: Variant) -> dict:
+    """One closed-loop run; its summary row (module level, so that executors can pickle it)."""
+    from isg_hil import config, kernel, metrics, sim
+
     overrides = {k: v for k, v in variant.params.items() if k not in RUN_KEYS}
-    cal = config.with_overrides(config.load_calibration(variant.ecus), overrides, f"sweep variant {variant.index}")
-    opts = sim.RunOptions(driver=run.get("driver", "lookahead"), regen=run.get("regen", "reg3"),
-                          variant=run.get("variant", "torquesplit"), soc_initial=run.get("soc"))
-    cycle = load_cycle(variant.cycle, opts.cycle_s, variant.repeat, variant.t_from, variant.t_to)
+    cal = config.with_overrides(variant.calibration, overrides, f"sweep variant {variant.index}")
+    opts = _options(variant)
+    cycle, band = _cycle_and_band(variant.cycle, opts.cycle_s, variant.repeat, variant.t_from, variant.t_to)
+    if opts.compiled_loop and kernel.usable(cal, opts):
+        return {"variant": variant.index, **variant.params, **kernel.summary_row(cycle, cal, opts, band)}
     result = sim.run(cycle, cal, opts)
     s = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, variant.cycle, variant.repeat)
     return {"variant": variant.index, **variant.params,
@@ -76,8 +100,13 @@ def run_variant(variant: Variant) -> dict:
             "realtime_factor": s["realtime_factor"]}
 
 
+def run_variants(variants: list[Variant]) -> list[dict]:
+    """A chunk of variants, one after another (one executor task)."""
+    return [run_variant(v) for v in variants]
+
+
 def sweep(grid, cycle: str = "nedc", repeat: int = 1, t_from: float | None = None, t_to: float | None = None,
-          executor: Executor | None = None, ecus: Path | str | None = None) -> list[dict]:
+          executor: Executor | None = None, ecus: Path | str | None = None, compiled: bool = True) -> list[dict]:
     """Run every variant of `grid`; one summary row per variant, in grid order."""
     from isg_hil import config, sim
     from isg_hil.cycles import CycleError, load_cycle
@@ -92,13 +121,18 @@ def sweep(grid, cycle: str = "nedc", repeat: int = 1, t_from: float | None = Non
         config.with_overrides(base, {k: v for k, v in p.items() if k not in RUN_KEYS}, f"sweep variant {i}")
         if "soc" in p and not base.bms.soc_hard_min < p["soc"] < base.bms.soc_hard_max:
             raise SweepError(f"sweep variant {i}: soc {p['soc']!r} outside the battery's hard limits")
-        for key in ("driver", "regen", "variant"):
-            if key in p:
-                sim.RunOptions(**{key: p[key]})
-    variants = [Variant(i, p, cycle, repeat, t_from, t_to, str(ecus) if ecus else None) for i, p in enumerate(params)]
+        if "dt" in p and (isinstance(p["dt"], bool) or not isinstance(p["dt"], (int, float))):
+            raise SweepError(f"sweep variant {i}: dt {p['dt']!r} is not a number of seconds")
+        try:
+            sim.check_options(_options(Variant(i, p, cycle, repeat, t_from, t_to, None)))
+        except sim.SimulationError as exc:
+            raise SweepError(f"sweep variant {i}: {exc}") from None
+    variants = [Variant(i, p, cycle, repeat, t_from, t_to, base, compiled)
+                for i, p in enumerate(params)]
     if executor is None:
-        return [run_variant(v) for v in variants]
-    return list(executor.map(run_variant, variants))
+        return run_variants(variants)
+    chunks = [variants[i:i + CHUNK] for i in range(0, len(variants), CHUNK)]
+    return [row for rows in executor.map(run_variants, chunks) for row in rows]
 
 
 def write_table(rows: list[dict], path: Path) -> Path:

@@ -2,8 +2,8 @@
 
 | key | what | baseline |
 |---|---|---|
-| offline_realtime_factor | simulated s per wall s, offline closed loop, dt = 1 ms, one core, numba-compiled plant integrator | the same loop with the plain Python integrator (`RunOptions(compiled_plant=False)`, `simulate --plain-plant`) |
-| batch_vehicle_seconds_per_s, batch_n | `isg_hil.sweep` of N variants (initial SoC), one core | - (the vectorised sweep it should be compared with does not exist) |
+| offline_realtime_factor | simulated s per wall s, whole NEDC closed loop, dt = 1 ms, one core, the compiled loop (`isg_hil.kernel`) | the straightforward Python loop with the plain Python integrator (`RunOptions(compiled_loop=False, compiled_plant=False)`, `simulate --plain-plant`); also shown: the Python loop with the compiled integrator (`--python-loop`) |
+| batch_vehicle_seconds_per_s, batch_n | `isg_hil.sweep` of N = 1000 initial-SoC variants, controllers and plant at 10 ms, one core, compiled loop | the same sweep on the Python loop (`compiled=False`), 4 variants |
 | rt_jitter_us_p99, rt_deadline_misses | lateness of a 1 ms DeadlineClock loop (sleep then spin) | rt_naive_jitter_us_p99: `time.sleep(dt)` |
 | bus_frames_per_s | encode+send and receive+decode through the embedded bus | raw send+receive without the codec |
 | hcu_roundtrip_us_p50/p99 | a status frame out -> our HCU's next command frame back, embedded bus, 1x | - (it includes the phase of the HCU's own 10 ms cycle; bus_latency_us_* is the one-way frame latency) |
@@ -25,29 +25,39 @@ def _percentiles(values_s, scale=1e6):
     return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max())
 
 
-def bench_offline(seconds: float) -> dict:
-    from isg_hil import config, sim
+def bench_offline(repeats: int) -> dict:
+    from isg_hil import config, kernel, sim
     from isg_hil.cycles import load_cycle
-    from isg_hil.plant.powertrain import compiled_kernel
 
     cal = config.load_calibration()
-    sim.run(load_cycle("nedc", 0.01, 1, 0.0, 2.0), cal, sim.RunOptions())     # compile (or load) the kernel first
-    cycle = load_cycle("nedc", 0.01, 1, 0.0, seconds)
-    fast = sim.run(cycle, cal, sim.RunOptions())
-    plain = sim.run(cycle, cal, sim.RunOptions(compiled_plant=False))
-    return {"offline_realtime_factor": cycle.duration_s / fast.wall_s,
-            "offline_baseline_realtime_factor": cycle.duration_s / plain.wall_s,
-            "offline_note": f"plant integrator: {compiled_kernel()[1]} vs plain Python; driver, HCU and ECUs are Python in both"}
+    sim.run(load_cycle("nedc", 0.01, 1, 0.0, 2.0), cal, sim.RunOptions())     # compile (or load) the kernels first
+    cycle = load_cycle("nedc", 0.01, 1, None, None)
+    best = lambda opts, n: max(cycle.duration_s / sim.run(cycle, cal, opts).wall_s for _ in range(n))
+    return {"offline_realtime_factor": best(sim.RunOptions(), 5),
+            "offline_baseline_realtime_factor": best(sim.RunOptions(compiled_loop=False, compiled_plant=False), repeats),
+            "offline_python_loop_compiled_plant_realtime_factor": best(sim.RunOptions(compiled_loop=False), repeats),
+            "offline_note": (f"whole NEDC, dt = 1 ms, best of 5 (baselines of {repeats}): "
+                             + ("the compiled closed loop (isg_hil.kernel)" if kernel.available() else
+                                "numba missing or ISG_HIL_FAST=0: the Python loop")
+                             + " vs the plain Python loop and integrator")}
 
 
-def bench_batch(n: int, seconds: float) -> dict:
+def bench_batch(n: int, t_to: float | None, baseline_n: int = 4) -> dict:
     from isg_hil.batch import sweep
 
-    started = time.perf_counter()
-    sweep({"soc": [float(x) for x in np.linspace(0.45, 0.65, n)]}, "nedc", 1, 0.0, seconds)
-    wall = time.perf_counter() - started
-    return {"batch_vehicle_seconds_per_s": n * seconds / wall, "batch_n": n,
-            "batch_note": "isg_hil.sweep on one core: variants run one after another (not vectorised)"}
+    soc = [float(x) for x in np.linspace(0.45, 0.65, n)]
+    seconds = t_to or 1180.0
+
+    def vehicle_seconds_per_s(values, compiled: bool) -> float:
+        started = time.perf_counter()
+        sweep([{"soc": x, "dt": 0.01} for x in values], "nedc", 1, 0.0, t_to, compiled=compiled)
+        return len(values) * seconds / (time.perf_counter() - started)
+
+    vehicle_seconds_per_s(soc[:2], True)                       # compile (or load) first
+    return {"batch_vehicle_seconds_per_s": vehicle_seconds_per_s(soc, True), "batch_n": n,
+            "batch_baseline_vehicle_seconds_per_s": vehicle_seconds_per_s(soc[:baseline_n], False),
+            "batch_note": (f"isg_hil.sweep of {n} initial-SoC variants, NEDC 0-{seconds:g} s, controllers and plant at "
+                           f"10 ms, one core, the compiled loop vs the Python loop ({baseline_n} variants)")}
 
 
 def bench_realtime(seconds: float, period_s: float = 0.001) -> dict:
@@ -205,14 +215,16 @@ def run_all(quick: bool) -> dict:
     half = bench_realtime(2.0 if quick else 60.0, 0.0005)
     figures.update({f"rt_500us_{k[3:]}": v for k, v in half.items() if k.startswith("rt_") and k != "rt_features"})
     figures.update(bench_roundtrip(5.0 if quick else 30.0))
-    figures.update(bench_offline(60.0 if quick else 1180.0))
-    figures.update(bench_batch(4 if quick else 20, 10.0 if quick else 60.0))
+    figures.update(bench_offline(1 if quick else 3))
+    figures.update(bench_batch(1000, 195.0 if quick else None))
     return figures
 
 
 ROWS = [
     ("offline closed loop, realtime factor", "offline_realtime_factor", "offline_baseline_realtime_factor", "x"),
-    ("batch, vehicle s per wall s", "batch_vehicle_seconds_per_s", None, ""),
+    ("offline, Python loop + compiled plant", "offline_python_loop_compiled_plant_realtime_factor",
+     "offline_baseline_realtime_factor", "x"),
+    ("batch, vehicle s per wall s", "batch_vehicle_seconds_per_s", "batch_baseline_vehicle_seconds_per_s", ""),
     ("loop lateness p99 (1 ms)", "rt_jitter_us_p99", "rt_naive_jitter_us_p99", "us"),
     ("bus frames/s (codec + embedded bus)", "bus_frames_per_s", "bus_raw_frames_per_s", ""),
     ("HCU round trip p50", "hcu_roundtrip_us_p50", None, "us"),

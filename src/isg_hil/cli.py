@@ -101,8 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_options(p)
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<timestamp>)")
     p.add_argument("--quiet", action="store_true", help="print only the run directory")
+    p.add_argument("--python-loop", action="store_true",
+                   help="the Python closed loop (driver, HCU, ECUs) instead of the compiled one, compiled plant integrator")
     p.add_argument("--plain-plant", action="store_true",
-                   help="the plain Python plant integrator instead of the compiled one (the benchmark baseline)")
+                   help="the Python closed loop with the plain Python plant integrator too (the benchmark baseline)")
 
     p = sub.add_parser("plot", help="draw the figures of a run directory or of a trace")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR_OR_TRACE")
@@ -140,6 +142,7 @@ def _progress(quiet: bool):
 def cmd_simulate(args: argparse.Namespace) -> int:
     cal, opts, cycle, out = prepare_run(args)
     opts.compiled_plant = not args.plain_plant
+    opts.compiled_loop = not (args.python_loop or args.plain_plant)
     bar, progress = _progress(args.quiet)
     if bar is not None:
         with bar:

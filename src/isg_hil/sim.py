@@ -34,6 +34,9 @@ TIMESERIES_COLUMNS = (
 RPM_PER_RAD_S = 30.0 / 3.141592653589793
 
 
+DRIVERS = ("pi", "lookahead")
+
+
 class SimulationError(ValueError):
     """Options that cannot run (one-line message)."""
 
@@ -71,7 +74,8 @@ class Car:
     isg_limits: tuple = (0.0, 0.0)     # the MCU's (motoring, generating) limits of this cycle
 
 
-def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
+def check_options(opts: RunOptions) -> int:
+    """The plant steps per controller cycle, or a one-line SimulationError for options that cannot run."""
     if opts.variant not in VARIANTS:
         raise SimulationError(f"unknown variant '{opts.variant}' (known: {', '.join(VARIANTS)})")
     if not 0 < opts.dt <= opts.cycle_s:
@@ -79,6 +83,13 @@ def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
     ratio = opts.cycle_s / opts.dt
     if abs(ratio - round(ratio)) > 1e-6:
         raise SimulationError(f"--dt {opts.dt:g} s must divide the controller cycle {opts.cycle_s:g} s")
+    if opts.driver not in DRIVERS:
+        raise SimulationError(f"unknown driver '{opts.driver}' (known: {', '.join(DRIVERS)})")
+    return int(round(ratio))
+
+
+def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
+    steps_per_cycle = check_options(opts)
     variant = VARIANTS[opts.variant]
     engine = EngineModel(getattr(cal.ems, variant.engine), cal.ems)
     isg = IsgModel(cal.mcu) if variant.has_isg else None
@@ -96,7 +107,7 @@ def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
     return Car(plant, state, EmsNode(engine, cal.ems, opts.cycle_s), McuNode(isg, battery),
                TcuNode(cal.tcu, cal.ems.idle_speed_rad_s, opts.cycle_s), BmsNode(cal.bms, battery),
                BrakeNode(cal.vehicle.brake_force_max_N, blended=regen_mode in ("reg1", "reg2")), regen_mode,
-               knowledge, battery, vehicle, int(round(ratio)))
+               knowledge, battery, vehicle, steps_per_cycle)
 
 
 def build_hcu(cal: config.Calibration, opts: RunOptions) -> HcuStrategy:
@@ -118,7 +129,7 @@ def build_driver(name: str, cycle: DriveCycle, cal: config.Calibration, knowledg
         return ConventionalPiDriver(cycle, cal.driver, cycle_s)
     if name == "lookahead":
         return RuleBasedDriver(cycle, cal.driver, knowledge, cycle_s)
-    raise SimulationError(f"unknown driver '{name}' (known: pi, lookahead)")
+    raise SimulationError(f"unknown driver '{name}' (known: {', '.join(DRIVERS)})")
 
 
 def read_status(car: Car, drv: DriverOutput, status: VehicleStatus, brake_switch_above: float) -> None:
@@ -222,13 +233,11 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
     """Drive `cycle` closed loop as fast as the CPU allows: on the compiled loop (`isg_hil.kernel`)
     when it can, else on the Python classes below (the definition and the benchmark baseline)."""
     check_cycle_sampling(cycle, opts)
+    check_options(opts)
     if opts.compiled_loop and opts.compiled_plant:
         from isg_hil import kernel
 
-        build_car(cal, opts)               # the option checks (one-line errors) of the Python loop
         if kernel.usable(cal, opts):
-            if opts.driver not in ("pi", "lookahead"):
-                raise SimulationError(f"unknown driver '{opts.driver}' (known: pi, lookahead)")
             return kernel.run(cycle, cal, opts, progress)
     car = build_car(cal, opts)
     hcu = build_hcu(cal, opts)
