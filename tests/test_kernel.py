@@ -90,3 +90,14 @@ def test_a_calibration_beyond_the_records_takes_the_python_loop():
     cal = config.with_overrides(config.load_calibration(), {"driver.lookahead.lookahead_time_s": 2.0})
     assert "look-ahead time" in unsupported(cal, sim.RunOptions(cycle_s=0.001))
     assert not kernel.usable(cal, sim.RunOptions(cycle_s=0.001))
+
+
+def test_a_non_finite_state_stops_the_compiled_loop_with_one_line():
+    """The compiled loop divides without raising (numpy's error model); the runner checks each chunk."""
+    from isg_hil.kernel import _check_finite, _records
+
+    _, states, _ = _records(config.load_calibration(), sim.RunOptions())
+    _check_finite(states[0], 0.01)                      # the initial state is finite
+    states[0]["v"], states[0]["cycles_done"] = float("nan"), 1234
+    with pytest.raises(sim.SimulationError, match=r"non-finite state by t = 12.34 s"):
+        _check_finite(states[0], 0.01)

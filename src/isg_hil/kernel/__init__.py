@@ -82,6 +82,16 @@ def _cycle_arrays(cycle):
             np.ascontiguousarray(cycle.gear_change, dtype=np.bool_))
 
 
+def _check_finite(state, cycle_s: float) -> None:
+    """The compiled loop divides without raising (`compiler`): stop at the first non-finite state."""
+    values = [float(state[name]) for name in ("omega", "v", "soc", "fuel_kg", "alpha", "beta")]
+    if not all(np.isfinite(values)):
+        from isg_hil.sim import SimulationError
+
+        raise SimulationError(f"the compiled loop reached a non-finite state by t = {int(state['cycles_done']) * cycle_s:.2f} s "
+                              "(a calibration value that divides by zero?); --python-loop names the operation")
+
+
 def _records(cal, opts):
     from isg_hil.kernel.layout import COMMANDS, initial_state, parameters_of
 
@@ -104,6 +114,7 @@ def run(cycle, cal, opts, progress=None):
     started = time.perf_counter()
     for k in range(0, n, CHUNK_CYCLES):
         loop.run_cycles(params, states, commands, 0, *arrays, k, min(k + CHUNK_CYCLES, n), no_band, no_band, log, rows)
+        _check_finite(states[0], opts.cycle_s)
         if progress is not None:
             progress(min(k + CHUNK_CYCLES, n - 1) / max(n - 1, 1))
     wall = time.perf_counter() - started
@@ -126,6 +137,7 @@ def summary_row(cycle, cal, opts, band) -> dict:
                np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, N_COLUMNS)))
     wall = time.perf_counter() - started
     s = states[0]
+    _check_finite(s, opts.cycle_s)
     distance_km = float(s["distance_m"]) / 1000.0
     litres = float(s["fuel_kg"]) / cal.ems.fuel_density_kg_per_L
     return {"distance_km": distance_km, "fuel_l_per_100km": litres / (distance_km / 100.0) if distance_km > 0 else 0.0,

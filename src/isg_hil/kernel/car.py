@@ -4,54 +4,55 @@ the ISG envelope (`plant/isg.py`), the road load (eq. 3) and the driver's knowle
 
 from __future__ import annotations
 
-from numba import njit
+from isg_hil.kernel.compiler import compiled
 
 from isg_hil.kernel.interp import curve, pedal_map_inverse
 
 REG3 = 3
 
 
-@njit(cache=True)
+@compiled
 def friction(p, omega):
     """T_f(omega), the engine's internal loss (>= 0)."""
     return p.c0 + (p.c1 + p.c2 * omega) * omega if omega > 0.0 else 0.0
 
 
-@njit(cache=True)
+@compiled
 def engine_max_torque(p, omega):
     """T_ice^max(omega), the full-load brake torque."""
     return curve(p.full_load_n, p.full_load_x, p.full_load_y, omega)
 
 
-@njit(cache=True)
-def fuel_per_joule(p, omega, brake_torque):
-    """kg of fuel per J of combustion work (Willans line with the full-load enrichment)."""
-    load = brake_torque / engine_max_torque(p, omega)
+@compiled
+def fuel_per_joule(p, omega, brake_torque, engine_max):
+    """kg of fuel per J of combustion work (Willans line with the full-load enrichment);
+    `engine_max` is T_ice^max(omega)."""
+    load = brake_torque / engine_max
     eta = curve(p.efficiency_n, p.efficiency_x, p.efficiency_y, omega)
     if load > p.knee:
         eta *= 1.0 - p.enrichment_loss * min(1.0, (load - p.knee) / (1.0 - p.knee))
     return 1.0 / (eta * p.lhv)
 
 
-@njit(cache=True)
+@compiled
 def eline(p, omega):
     """The E-line of figure 5b: the brake torque of the lowest BSFC."""
     return curve(p.eline_n, p.eline_x, p.eline_y, omega)
 
 
-@njit(cache=True)
+@compiled
 def isg_torque_limit(p, omega):
     """T_isg^max(omega) = min(T0, P_max / omega)."""
     return p.isg_torque_base if omega * p.isg_torque_base <= p.isg_power_max else p.isg_power_max / omega
 
 
-@njit(cache=True)
+@compiled
 def road_load(p, v):
     """F_load = 1/2 rho C_d A v^2 + f_roll m g (eq. 3)."""
     return p.air_k * v * v + (p.roll_force if v > 0.0 else 0.0)
 
 
-@njit(cache=True)
+@compiled
 def known_max_torque(p, omega):
     """T_isg^max + T_ice^max at omega, at least at idle speed (eq. 44)."""
     omega = max(omega, p.idle_speed)
@@ -59,7 +60,7 @@ def known_max_torque(p, omega):
     return engine_max_torque(p, omega) + isg
 
 
-@njit(cache=True)
+@compiled
 def known_pedal_travel(p, fraction, omega):
     """alpha for `fraction` of the maximum torque: linear (eq. 44) or the learned pedal map."""
     if not p.knows_pedal_map:
@@ -67,7 +68,7 @@ def known_pedal_travel(p, fraction, omega):
     return pedal_map_inverse(p, fraction, omega)
 
 
-@njit(cache=True)
+@compiled
 def powertrain_braking(p, omega, phase):
     """Crank torque (<= 0) with the pedals at zero: T_ice^min plus T_reg^phase (0: alpha = 0+)."""
     if phase == 0 or omega < p.fuel_cut_min:
@@ -83,7 +84,7 @@ def powertrain_braking(p, omega, phase):
     return torque
 
 
-@njit(cache=True)
+@compiled
 def thresholds(p, v_d, gear):
     """(v_pass, v1_reg, v_reg) of eq. 46, 48, 47 at the desired speed."""
     m_star = p.m_star[gear]

@@ -5,7 +5,7 @@ name; see there for the reasoning. `p` is a parameter record, `s` a state record
 
 from __future__ import annotations
 
-from numba import njit
+from isg_hil.kernel.compiler import compiled
 
 from isg_hil.driver.rule_based import H1, H3, H21, H22
 from isg_hil.kernel.car import known_max_torque, known_pedal_travel, powertrain_braking, road_load, thresholds
@@ -14,16 +14,19 @@ PEDAL_PRESSED = 0.005        # driver/base.py pedal_state_index
 LAW_SPEED, LAW_2DOF, LAW_ERROR = 0, 1, 2
 
 
-@njit(cache=True)
+@compiled
 def perceive(p, s, v):
-    """The vehicle speed `reaction_delay_s` late (`Perception`)."""
-    n = p.delay_len
-    s.delayed[s.delay_count % n] = v
-    s.delay_count += 1
-    return s.delayed[0] if s.delay_count < n else s.delayed[s.delay_count % n]
+    """The vehicle speed `reaction_delay_s` late (`Perception`): a ring of delay_len speeds, the
+    oldest (or, until it is full, the first) is what the driver sees."""
+    s.delayed[s.delay_head] = v
+    s.delay_head = s.delay_head + 1 if s.delay_head + 1 < p.delay_len else 0
+    if s.delay_count < p.delay_len:
+        s.delay_count += 1
+        return s.delayed[0]
+    return s.delayed[s.delay_head]
 
 
-@njit(cache=True)
+@compiled
 def pedal_lag(p, s):
     """First-order neuromuscular lag on both pedals (`PedalLag`)."""
     s.lag_alpha += p.lag_gain * (s.alpha - s.lag_alpha)
@@ -31,21 +34,23 @@ def pedal_lag(p, s):
     s.alpha, s.beta = s.lag_alpha, s.lag_beta
 
 
-@njit(cache=True)
-def _past_speed(p, s):
-    """The oldest speed of the history, n_ad cycles ago, once the history is full."""
-    size = p.n_ad + 1
-    return s.history[s.history_count % size]
+@compiled
+def remember(p, s, v):
+    """Append v to the ring of the last n_ad + 1 speeds (the deque of `RuleBasedDriver`)."""
+    s.history[s.history_head] = v
+    s.history_head = s.history_head + 1 if s.history_head < p.n_ad else 0
+    if s.history_count <= p.n_ad:
+        s.history_count += 1
 
 
-@njit(cache=True)
+@compiled
 def control_force(p, s, k, v, gear, speed, last):
     """u + F_res(v_d), eq. 34, 36-38 (`RuleBasedDriver.control_force`)."""
     v_d = speed[k]
     ahead = speed[min(k + p.n_ad, last)]
     behind = speed[max(k - p.n_ad, 0)]
     a_d_ahead = (ahead - v_d) / p.t_ad
-    a_past = (v - _past_speed(p, s)) / p.t_ad if s.history_count > p.n_ad else 0.0
+    a_past = (v - s.history[s.history_head]) / p.t_ad if s.history_count > p.n_ad else 0.0   # n_ad cycles ago
     d_gain = p.m_star[gear]
     if p.law == LAW_SPEED:
         d_term = d_gain * a_d_ahead
@@ -59,7 +64,7 @@ def control_force(p, s, k, v, gear, speed, last):
     return u + road_load(p, v_d)
 
 
-@njit(cache=True)
+@compiled
 def next_base_state(p, s, v_ad, v_pass, v1_reg, v_reg):
     """Eq. 43 with eq. 51's nearer reachable deceleration (`RuleBasedDriver.next_base_state`)."""
     st = s.base
@@ -84,7 +89,7 @@ def next_base_state(p, s, v_ad, v_pass, v1_reg, v_reg):
     return st
 
 
-@njit(cache=True)
+@compiled
 def late_or_early(p, s, k, v, speed, last):
     """Section 5.1's undershoot fix and its mirror (`RuleBasedDriver.late_or_early`)."""
     v_d = speed[k]
@@ -100,11 +105,10 @@ def late_or_early(p, s, k, v, speed, last):
     return s.correction
 
 
-@njit(cache=True)
+@compiled
 def lookahead_step(p, s, k, v, speed, gear_select, clutch_open, gear_change, last):
     """One cycle of the look-ahead driver (`RuleBasedDriver.step`): sets s.alpha, s.beta, s.driver_state."""
-    s.history[s.history_count % (p.n_ad + 1)] = v
-    s.history_count += 1
+    remember(p, s, v)
     v_d = speed[k]
     if v_d <= 0.0 and v < 0.1:
         s.integral, s.base, s.correction = 0.0, H3, 0
@@ -142,7 +146,7 @@ def lookahead_step(p, s, k, v, speed, gear_select, clutch_open, gear_change, las
     s.driver_state = state
 
 
-@njit(cache=True)
+@compiled
 def pi_step(p, s, k, v, speed, gear_change):
     """One cycle of the conventional PI driver, eq. 18 (`ConventionalPiDriver.step`)."""
     v_d = speed[k]

@@ -6,15 +6,16 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from isg_hil.kernel.compiler import compiled
 
-from isg_hil.kernel.car import engine_max_torque, friction, fuel_per_joule, isg_torque_limit
+from isg_hil.kernel.car import friction, fuel_per_joule, isg_torque_limit
 from isg_hil.signals import ClutchRequest, ClutchState, EngineMode, EngineState, IsgMode
 
 
-@njit(cache=True)
-def ems_step(p, s, c, omega):
-    """One EMS cycle (`EmsNode.step`); returns (combustion torque, fuel kg per J)."""
+@compiled
+def ems_step(p, s, c, omega, engine_max):
+    """One EMS cycle (`EmsNode.step`) at T_ice^max(omega) = `engine_max`; returns (combustion torque,
+    fuel kg per J)."""
     loss = friction(p, omega)
     if c.engine_mode == EngineMode.STOP:
         s.engine_state = EngineState.STOPPED
@@ -31,7 +32,7 @@ def ems_step(p, s, c, omega):
     if s.engine_state == EngineState.STOPPED or s.engine_state == EngineState.CRANKING:
         s.combustion_torque = 0.0
     else:
-        t_max = engine_max_torque(p, omega) + loss
+        t_max = engine_max + loss
         error = p.idle_speed - omega
         s.idle_integral = min(max(s.idle_integral + p.idle_ki * error * p.cycle_s, 0.0), t_max)
         idle_floor = loss + p.idle_kp * error + s.idle_integral if error > -20.0 else 0.0
@@ -47,14 +48,14 @@ def ems_step(p, s, c, omega):
         s.engine_state = EngineState.FUEL_CUT if s.combustion_torque == 0.0 else EngineState.RUNNING
     s.brake_torque = s.combustion_torque - loss
     if s.combustion_torque > 0.0:
-        s.fuel_per_joule = fuel_per_joule(p, omega, s.brake_torque)
+        s.fuel_per_joule = fuel_per_joule(p, omega, s.brake_torque, engine_max)
     else:
         s.fuel_per_joule = 0.0
     s.fuel_rate = s.combustion_torque * omega * s.fuel_per_joule
     return s.combustion_torque, s.fuel_per_joule
 
 
-@njit(cache=True)
+@compiled
 def power_limits(p, soc):
     """The BMS's (charge W, discharge W) at this SoC (`BmsNode.power_limits`)."""
     charge = p.charge_max * min(1.0, max(0.0, (p.soc_hard_max - soc) / p.power_taper))
@@ -62,7 +63,7 @@ def power_limits(p, soc):
     return charge, discharge
 
 
-@njit(cache=True)
+@compiled
 def mcu_limits(p, s, omega, charge_limit, discharge_limit):
     """(motoring, generating) torque limits >= 0 (`McuNode.limits`)."""
     if not p.has_isg or not s.contactor_closed:
@@ -75,7 +76,7 @@ def mcu_limits(p, s, omega, charge_limit, discharge_limit):
     return motor, generator
 
 
-@njit(cache=True)
+@compiled
 def mcu_step(p, s, c, motor_limit, generator_limit):
     """The ISG torque applied (`McuNode.step`)."""
     if not p.has_isg or not s.contactor_closed or c.isg_mode == IsgMode.OFF:
@@ -87,7 +88,7 @@ def mcu_step(p, s, c, motor_limit, generator_limit):
     return s.isg_torque
 
 
-@njit(cache=True)
+@compiled
 def launch_torque(p, s, driver_demand, slip, omega):
     """Clutch torque demand of eq. 13 while slipping (`TcuNode.launch_torque`)."""
     s.slip_integral += abs(slip) * p.cycle_s
@@ -96,7 +97,7 @@ def launch_torque(p, s, driver_demand, slip, omega):
     return 0.5 * (max(driver_demand, 0.0) + pi) * stall_guard
 
 
-@njit(cache=True)
+@compiled
 def tcu_step(p, s, c, omega, slip, stuck):
     """One TCU cycle (`TcuNode.step`); returns (engaged gear, clutch torque demand T_c)."""
     request = min(max(c.gear_request, 0), p.gears)
@@ -119,7 +120,7 @@ def tcu_step(p, s, c, omega, slip, stuck):
     return s.gear, s.clutch_demand
 
 
-@njit(cache=True)
+@compiled
 def brake_force(p, beta, regen, speed_ratio):
     """Friction brake force for pedal travel beta, blended with REG1/REG2 (`BrakeNode.force`)."""
     demand = p.brake_force_max * beta

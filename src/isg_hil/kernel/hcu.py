@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from isg_hil.kernel.compiler import compiled
 
 from isg_hil.kernel.car import eline
 from isg_hil.kernel.interp import curve, pedal_map
@@ -17,7 +17,7 @@ from isg_hil.signals import ClutchRequest, ClutchState, EngineMode, EngineState,
 REG_OFF, REG3 = 0, 3
 
 
-@njit(cache=True)
+@compiled
 def soc_factor(p, soc, engine_max, eline_torque):
     """Upsilon(SoC) of eq. 11."""
     if soc < p.soc_low:
@@ -28,7 +28,7 @@ def soc_factor(p, soc, engine_max, eline_torque):
     return 1.0
 
 
-@njit(cache=True)
+@compiled
 def isg_capability(p, soc, isg_max):
     """T^_isg_max of eq. 12."""
     if soc >= p.hard_high:
@@ -38,7 +38,7 @@ def isg_capability(p, soc, isg_max):
     return 0.0
 
 
-@njit(cache=True)
+@compiled
 def regen_torque(p, omega, speed_ratio, brake_switch, beta, generator_limit, soc):
     """`RegenStrategy.torque` with the gas pedal released: REG1/2 from the brake travel, REG3 from
     the engine speed (figure 6); <= 0."""
@@ -59,7 +59,7 @@ def regen_torque(p, omega, speed_ratio, brake_switch, beta, generator_limit, soc
     return -limited
 
 
-@njit(cache=True)
+@compiled
 def engine_wanted(p, s, gear_select, clutch_open, released):
     """Stop-start (`HcuStrategy._engine_wanted`)."""
     if not p.stop_start:
@@ -76,7 +76,7 @@ def engine_wanted(p, s, gear_select, clutch_open, released):
     return s.engine_wanted
 
 
-@njit(cache=True)
+@compiled
 def hcu_step(p, s, c, gear_select, clutch_open, motor_limit, generator_limit, engine_max):
     """One HCU cycle into the commands record `c` (`HcuStrategy.step`)."""
     omega, soc, alpha, beta = s.omega, s.soc, s.alpha, s.beta

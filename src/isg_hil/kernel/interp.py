@@ -4,10 +4,10 @@ breakpoint arrays of a parameter record (`layout.PARAMS`). Same arithmetic in th
 
 from __future__ import annotations
 
-from numba import njit
+from isg_hil.kernel.compiler import compiled
 
 
-@njit(cache=True)
+@compiled
 def segment(n, xs, x):
     """i with xs[i] <= x < xs[i + 1], for xs[0] < x < xs[n - 1] (what bisect_right(xs, x) - 1 gives)."""
     lo, hi = 0, n - 1
@@ -20,7 +20,7 @@ def segment(n, xs, x):
     return lo
 
 
-@njit(cache=True)
+@compiled
 def curve(n, xs, ys, x):
     """`Curve.__call__`: y(x) through n breakpoints, constant beyond the ends."""
     if x <= xs[0]:
@@ -31,7 +31,7 @@ def curve(n, xs, ys, x):
     return ys[i] + (ys[i + 1] - ys[i]) / (xs[i + 1] - xs[i]) * (x - xs[i])
 
 
-@njit(cache=True)
+@compiled
 def pedal_map(p, alpha, omega):
     """Phi(alpha, omega) of figure 5a: `Table2D.__call__` on the pedal map."""
     na, ns, xs, ys = p.pedal_na, p.pedal_ns, p.pedal_alpha, p.pedal_speed
@@ -44,7 +44,7 @@ def pedal_map(p, alpha, omega):
     return (1.0 - w) * curve(na, xs, p.pedal_phi[i], alpha) + w * curve(na, xs, p.pedal_phi[i + 1], alpha)
 
 
-@njit(cache=True)
+@compiled
 def pedal_map_inverse(p, fraction, omega):
     """alpha with Phi(alpha, omega) = fraction (`DriverKnowledge.pedal_travel` with the learned map)."""
     na, ns, alphas, ys = p.pedal_na, p.pedal_ns, p.pedal_alpha, p.pedal_speed

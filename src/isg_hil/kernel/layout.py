@@ -77,7 +77,7 @@ STATE = np.dtype(
     + _scalars("f8", "e_air e_roll e_engine_loss e_mech_brake e_regen e_clutch_slip e_isg_motoring e_isg_generating")
     # driver: pedals (after the lag), state, integrator, past speeds, perception buffer
     + _scalars("f8", "alpha beta lag_alpha lag_beta integral")
-    + _scalars("i8", "driver_state base correction history_count delay_count")
+    + _scalars("i8", "driver_state base correction history_head history_count delay_head delay_count")
     + [("history", "f8", (MAX_HISTORY,)), ("delayed", "f8", (MAX_DELAY,))]
     # HCU
     + _scalars("i8", "engine_wanted")

@@ -10,7 +10,7 @@ the cycles outside the regulation's tolerance band and the pedal switches (as `m
 
 from __future__ import annotations
 
-from numba import njit
+from isg_hil.kernel.compiler import compiled
 
 from isg_hil.kernel.car import engine_max_torque
 from isg_hil.kernel.driver import PEDAL_PRESSED, lookahead_step, pedal_lag, perceive, pi_step
@@ -26,7 +26,7 @@ LOG_COLUMNS = 7             # v, alpha, beta, soc, engine on, fuel kg, distance 
 integrate_compiled, _ = compiled_kernel()      # plant.powertrain.integrate, compiled (only used when numba is)
 
 
-@njit(cache=True)
+@compiled
 def advance(p, s, T_comb, fuel_k, T_isg, regen, T_c, gear, F_brk):
     """`Plant.advance`: the controller cycle's plant steps with the actuators held."""
     w, v = s.omega, s.v
@@ -55,7 +55,7 @@ def advance(p, s, T_comb, fuel_k, T_isg, regen, T_c, gear, F_brk):
     s.distance_m += dist
 
 
-@njit(cache=True)
+@compiled
 def add_figures(s, k, v_target, band_low, band_high):
     """This cycle's share of the speed RMS, the time outside tolerance and the pedal switches."""
     v_kmh = s.v * 3.6
@@ -69,7 +69,7 @@ def add_figures(s, k, v_target, band_low, band_high):
     s.pedal_class = pedal
 
 
-@njit(cache=True)
+@compiled
 def record(p, s, k, v_target, log, rows):
     """`sim.Recorder.record` into the log arrays."""
     running = s.engine_state == EngineState.RUNNING or s.engine_state == EngineState.FUEL_CUT
@@ -84,7 +84,7 @@ def record(p, s, k, v_target, log, rows):
         r[14], r[15], r[16] = s.soc, s.fuel_rate * 1000.0, s.engine_state
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def run_cycles(params, states, commands, i, speed, gears, clutch_open, gear_change, k_from, k_to,
                band_low, band_high, log, rows):
     """Controller cycles k_from .. k_to - 1 of run i (records params[i], states[i], commands[i])."""
@@ -101,11 +101,12 @@ def run_cycles(params, states, commands, i, speed, gears, clutch_open, gear_chan
         pedal_lag(p, s)
         # the status the ECUs report (sim.read_status), then the HCU's commands
         omega = s.omega
+        engine_max = engine_max_torque(p, omega)
         charge, discharge = power_limits(p, s.soc)
         motor, generator = mcu_limits(p, s, omega, charge, discharge)
-        hcu_step(p, s, c, gear_select, declutched, motor, generator, engine_max_torque(p, omega))
+        hcu_step(p, s, c, gear_select, declutched, motor, generator, engine_max)
         # the ECUs turn the commands into actuator inputs (sim.apply_commands)
-        T_comb, fuel_k = ems_step(p, s, c, omega)
+        T_comb, fuel_k = ems_step(p, s, c, omega, engine_max)
         T_isg = mcu_step(p, s, c, motor, generator)
         regen = c.isg_mode == IsgMode.REGEN
         s.contactor_closed = c.contactor_request

@@ -193,5 +193,8 @@ def compiled_kernel():
     # an explicit signature compiles at import (or loads the on-disk cache), never inside a
     # real-time loop, and casts an int argument to float instead of compiling a second version
     signature = numba.types.Tuple((f8,) * 5 + (b1,) + (f8,) * 9)(numba.types.int64, *(f8,) * 20, b1, f8, f8, f8)
-    return numba.njit(signature, cache=True, nogil=True)(integrate), f"numba {numba.__version__}"
+    # numpy's error model: no ZeroDivisionError check per division (every divisor is a calibrated,
+    # positive quantity); it costs a third of the compiled time otherwise
+    compiled = numba.njit(signature, cache=True, nogil=True, error_model="numpy")(integrate)
+    return compiled, f"numba {numba.__version__}"
 
