@@ -77,3 +77,12 @@ def test_numerics_half_step_agrees_within_one_percent():
     fine = summary_of(t_to=200, dt=0.0005)["energy_kJ"]
     for key in ("air", "roll", "engine_loss", "kinetic", "mech_brake", "regen"):
         assert fine[key] == pytest.approx(coarse[key], rel=0.01), key
+
+
+def test_numerics_a_10ms_plant_step_agrees_within_one_percent():
+    """The plant step the sweeps use (BENCHMARKS.md): one step per controller cycle."""
+    fine, coarse = summary_of(t_to=200, dt=0.001), summary_of(t_to=200, dt=0.01)
+    for key in ("air", "roll", "engine_loss", "kinetic", "mech_brake", "regen", "clutch_slip"):
+        assert coarse["energy_kJ"][key] == pytest.approx(fine["energy_kJ"][key], rel=0.01), key
+    assert coarse["fuel"]["grams"] == pytest.approx(fine["fuel"]["grams"], rel=0.001)
+    assert coarse["soc"]["end"] == pytest.approx(fine["soc"]["end"], abs=0.001)
