@@ -94,10 +94,10 @@ def test_a_calibration_beyond_the_records_takes_the_python_loop():
 
 def test_a_non_finite_state_stops_the_compiled_loop_with_one_line():
     """The compiled loop divides without raising (numpy's error model); the runner checks each chunk."""
-    from isg_hil.kernel import _check_finite, _records
+    from isg_hil.kernel import check_finite, records_of
 
-    _, states, _ = _records(config.load_calibration(), sim.RunOptions())
-    _check_finite(states[0], 0.01)                      # the initial state is finite
+    _, states, _ = records_of(config.load_calibration(), sim.RunOptions())
+    check_finite(states[0], 0.01)                      # the initial state is finite
     states[0]["v"], states[0]["cycles_done"] = float("nan"), 1234
     with pytest.raises(sim.SimulationError, match=r"non-finite state by t = 12.34 s"):
-        _check_finite(states[0], 0.01)
+        check_finite(states[0], 0.01)

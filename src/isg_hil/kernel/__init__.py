@@ -54,20 +54,36 @@ def compiled_loop():
     cache = getattr(loop.run_cycles, "_cache", None)
     stamp = Path(getattr(cache, "_cache_path", "")) / "kernel-sources.sha256"
     try:
-        if stamp.read_text() == digest:
-            return loop
+        fresh = stamp.read_text() == digest
     except OSError:
-        pass
-    dispatchers = [f for m in (car, driver, ecus, hcu, interp, loop) for f in vars(m).values()
-                   if hasattr(f, "py_func") and hasattr(f, "_cache")] + [compiled_kernel()[0]]
-    for dispatcher in dispatchers:
-        if hasattr(dispatcher, "_cache"):
-            dispatcher._cache.flush()
-    try:
-        stamp.write_text(digest)
-    except OSError:
-        pass                     # a read-only cache: numba then compiles in memory every time anyway
+        fresh = False
+    if not fresh:
+        _drop_disk_cache(car, driver, ecus, hcu, interp, loop, compiled_kernel()[0])
+        try:
+            stamp.write_text(digest)
+        except OSError:
+            pass                 # a read-only cache: numba then compiles in memory every time anyway
+    _compile(loop)
     return loop
+
+
+def _drop_disk_cache(*modules_and_dispatchers) -> None:
+    dispatchers = [f for m in modules_and_dispatchers for f in (vars(m).values() if hasattr(m, "__file__") else [m])]
+    for dispatcher in dispatchers:
+        if hasattr(dispatcher, "py_func") and hasattr(dispatcher, "_cache"):
+            dispatcher._cache.flush()
+
+
+def _compile(loop) -> None:
+    """Compile (or load from the disk cache) the loop now, on an empty range of cycles, so that no
+    run's wall time (its real-time factor) includes it."""
+    from isg_hil.kernel.layout import COMMANDS, PARAMS, STATE
+
+    records = np.zeros(1, dtype=PARAMS), np.zeros(1, dtype=STATE), np.zeros(1, dtype=COMMANDS)
+    cycle = (np.zeros(1, dtype=t) for t in (np.float64, np.int64, np.bool_, np.bool_))
+    no_band = np.zeros(0)
+    loop.run_cycles(*records, 0, *cycle, 0, 0, no_band, no_band, np.zeros((0, loop.LOG_COLUMNS)),
+                    np.zeros((0, N_COLUMNS)))
 
 
 def usable(cal, opts) -> bool:
@@ -76,13 +92,14 @@ def usable(cal, opts) -> bool:
     return available() and unsupported(cal, opts) is None
 
 
-def _cycle_arrays(cycle):
+def cycle_arrays(cycle):
+    """(target speed, gear, clutch open, gear change) of a `DriveCycle`, as the loop takes them."""
     return (np.ascontiguousarray(cycle.speed_m_s, dtype=np.float64), np.ascontiguousarray(cycle.gear, dtype=np.int64),
             np.ascontiguousarray(cycle.clutch_open, dtype=np.bool_),
             np.ascontiguousarray(cycle.gear_change, dtype=np.bool_))
 
 
-def _check_finite(state, cycle_s: float) -> None:
+def check_finite(state, cycle_s: float) -> None:
     """The compiled loop divides without raising (`compiler`): stop at the first non-finite state."""
     values = [float(state[name]) for name in ("omega", "v", "soc", "fuel_kg", "alpha", "beta")]
     if not all(np.isfinite(values)):
@@ -92,7 +109,8 @@ def _check_finite(state, cycle_s: float) -> None:
                               "(a calibration value that divides by zero?); --python-loop names the operation")
 
 
-def _records(cal, opts):
+def records_of(cal, opts):
+    """(parameters, initial state, commands) of one run, each a one-element record array."""
     from isg_hil.kernel.layout import COMMANDS, initial_state, parameters_of
 
     params = parameters_of(cal, opts).reshape(1)
@@ -104,8 +122,8 @@ def run(cycle, cal, opts, progress=None):
     from isg_hil import sim
     from isg_hil.kernel.layout import ENERGY_FIELDS
     loop = compiled_loop()
-    params, states, commands = _records(cal, opts)
-    arrays = _cycle_arrays(cycle)
+    params, states, commands = records_of(cal, opts)
+    arrays = cycle_arrays(cycle)
     n = len(cycle.speed_m_s)
     log_every = int(params[0]["log_every"])
     log = np.zeros((n, loop.LOG_COLUMNS))
@@ -114,7 +132,7 @@ def run(cycle, cal, opts, progress=None):
     started = time.perf_counter()
     for k in range(0, n, CHUNK_CYCLES):
         loop.run_cycles(params, states, commands, 0, *arrays, k, min(k + CHUNK_CYCLES, n), no_band, no_band, log, rows)
-        _check_finite(states[0], opts.cycle_s)
+        check_finite(states[0], opts.cycle_s)
         if progress is not None:
             progress(min(k + CHUNK_CYCLES, n - 1) / max(n - 1, 1))
     wall = time.perf_counter() - started
@@ -130,14 +148,14 @@ def run(cycle, cal, opts, progress=None):
 def summary_row(cycle, cal, opts, band) -> dict:
     """The figures of one sweep variant, without the per-cycle log (`batch.ROW_FIGURES`)."""
     loop = compiled_loop()
-    params, states, commands = _records(cal, opts)
+    params, states, commands = records_of(cal, opts)
     n = len(cycle.speed_m_s)
     started = time.perf_counter()
-    loop.run_cycles(params, states, commands, 0, *_cycle_arrays(cycle), 0, n, band[0], band[1],
+    loop.run_cycles(params, states, commands, 0, *cycle_arrays(cycle), 0, n, band[0], band[1],
                np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, N_COLUMNS)))
     wall = time.perf_counter() - started
     s = states[0]
-    _check_finite(s, opts.cycle_s)
+    check_finite(s, opts.cycle_s)
     distance_km = float(s["distance_m"]) / 1000.0
     litres = float(s["fuel_kg"]) / cal.ems.fuel_density_kg_per_L
     return {"distance_km": distance_km, "fuel_l_per_100km": litres / (distance_km / 100.0) if distance_km > 0 else 0.0,
