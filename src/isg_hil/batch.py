@@ -24,6 +24,10 @@ import itertools
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from isg_hil import config
 
 RUN_KEYS = {"soc", "driver", "regen", "variant", "dt"}
 CHUNK = 16                     # variants per executor task
@@ -43,7 +47,7 @@ class Variant:
     repeat: int
     t_from: float | None
     t_to: float | None
-    calibration: object          # the sweep's base `config.Calibration`, loaded once
+    calibration: "config.Calibration"    # the sweep's base calibration, loaded once
     compiled: bool = True
 
 

@@ -23,6 +23,7 @@ import numpy as np
 N_COLUMNS = 17                 # sim.TIMESERIES_COLUMNS
 INT_COLUMNS = (5, 6, 16)       # driver state, gear, engine state
 CHUNK_CYCLES = 2000            # cycles per kernel call: progress and Ctrl-C between calls
+ROW_CHUNK_CYCLES = 200_000     # a sweep variant's (Ctrl-C between calls, a few per second)
 
 
 @functools.cache
@@ -150,9 +151,11 @@ def summary_row(cycle, cal, opts, band) -> dict:
     loop = compiled_loop()
     params, states, commands = records_of(cal, opts)
     n = len(cycle.speed_m_s)
+    arrays, no_log, no_rows = cycle_arrays(cycle), np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, N_COLUMNS))
     started = time.perf_counter()
-    loop.run_cycles(params, states, commands, 0, *cycle_arrays(cycle), 0, n, band[0], band[1],
-               np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, N_COLUMNS)))
+    for k in range(0, n, ROW_CHUNK_CYCLES):
+        loop.run_cycles(params, states, commands, 0, *arrays, k, min(k + ROW_CHUNK_CYCLES, n), band[0], band[1],
+                        no_log, no_rows)
     wall = time.perf_counter() - started
     s = states[0]
     check_finite(s, opts.cycle_s)
