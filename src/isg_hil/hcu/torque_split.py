@@ -36,6 +36,8 @@ def split(demand: float, eline_target: float, engine_max: float, isg_capability:
     One guard is added to eq. 9: the engine never runs above the demand by more than the ISG can
     absorb (T_ice <= T_dem + generator limit). Without it, a low demand with the engine on the
     E-line would saturate eq. 10 and deliver more torque than the driver asked for.
+
+    A function of scalars only: the compiled loop (`kernel/hcu.py`) compiles this very function.
     """
     t_ice = min(max(eline_target, demand - isg_capability), engine_max)
     t_ice = min(t_ice, demand + generator_limit)

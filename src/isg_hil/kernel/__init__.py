@@ -42,7 +42,8 @@ def available() -> bool:
 # caches, so an edit to a callee in another file would otherwise leave a stale loop in the cache
 _PACKAGE = Path(__file__).resolve().parents[1]
 COMPILED_SOURCES = sorted(Path(__file__).parent.glob("*.py")) + [
-    _PACKAGE / "plant" / "powertrain.py", _PACKAGE / "signals.py", _PACKAGE / "driver" / "rule_based.py"]
+    _PACKAGE / "plant" / "powertrain.py", _PACKAGE / "hcu" / "torque_split.py", _PACKAGE / "signals.py",
+    _PACKAGE / "driver" / "rule_based.py"]
 
 
 @functools.cache

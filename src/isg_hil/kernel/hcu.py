@@ -1,5 +1,6 @@
 """Compiled twin of the HCU strategy (`hcu/strategy.py`, section 2.4): pedal interpretation,
-torque split (eq. 9-12), regenerative braking (section 3), stop-start, gear and clutch requests.
+torque split (eq. 9-12; eq. 9 and 10 are `torque_split.split` itself, compiled), regenerative
+braking (section 3), stop-start, gear and clutch requests.
 It reads the status the ECUs report (arguments and the ECU fields of the state record) and writes
 the commands record (`layout.COMMANDS`), as `HcuStrategy.step` turns a `VehicleStatus` into
 `HcuCommands`."""
@@ -10,11 +11,14 @@ import math
 
 from isg_hil.kernel.compiler import compiled
 
+from isg_hil.hcu import torque_split
 from isg_hil.kernel.car import eline
 from isg_hil.kernel.interp import curve, pedal_map
 from isg_hil.signals import ClutchRequest, ClutchState, EngineMode, EngineState, IsgMode
 
 REG_OFF, REG3 = 0, 3
+
+split = compiled(torque_split.split)       # eq. 9 and 10: already a function of scalars, shared as it is
 
 
 @compiled
@@ -128,11 +132,8 @@ def hcu_step(p, s, c, gear_select, clutch_open, motor_limit, generator_limit, en
     if p.torque_split:
         target = eline(p, omega)
         upsilon = soc_factor(p, soc, engine_max, target)
-        # eq. 9 with the guard of `torque_split.split`, then eq. 10
-        t_ice = min(max(target * upsilon, demand - isg_cap), engine_max)
-        t_ice = min(t_ice, demand + generator_limit)
-        c.engine_torque_request = t_ice
-        c.isg_torque_request = max(min(demand - t_ice, isg_cap), -generator_limit)
+        c.engine_torque_request, c.isg_torque_request = split(demand, target * upsilon, engine_max, isg_cap,
+                                                              generator_limit)
         c.isg_mode = IsgMode.TORQUE
     else:
         c.engine_torque_request = min(demand, engine_max)
