@@ -66,21 +66,22 @@ def test_our_hcu_passes_the_same_requirements(tmp_path):
 
 def test_an_hcu_already_on_the_bus_is_judged_with_hcu_external(tmp_path):
     """--hcu-external: the harness starts no HCU; ours, started by hand on an embedded bus, is used.
-    At 2x: this checks the mechanism; five processes share the two cores here (at 4x a 57 ms gap
-    in the HCU's own send times failed REQ-COM-1 once in two runs; session 3 saw 37 ms once)."""
+    At 1x: this checks the mechanism, not the timing (the harness run at 5x does); five processes
+    share the two cores here, and at 2x a 46 ms gap (23 ms of wall time) in the HCU's own send
+    times failed REQ-COM-1 once in about fifteen runs (at 4x a 57 ms gap, once in two)."""
     from isg_hil.bus.embedded import start_embedded_bus
 
     with start_embedded_bus(0) as bus:
         channel = bus.config["channel"]
         hcu = subprocess.Popen([sys.executable, "-m", "isg_hil.cli", "hcu", "--interface", "embedded", "--channel",
-                                channel, "--time-scale", "2"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                                channel, "--time-scale", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True)
         try:
             junit = tmp_path / "junit.xml"
             proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                                    "harness/test_commands.py::test_command_periods_match_the_dbc",
                                    "--interface", "embedded", "--channel", channel, "--hcu-external",
-                                   "--time-scale", "2", "--harness-out", str(tmp_path / "results"),
+                                   "--time-scale", "1", "--harness-out", str(tmp_path / "results"),
                                    "--junitxml", str(junit)], cwd=ROOT, capture_output=True, text=True, timeout=300)
         finally:
             hcu.terminate()

@@ -1,4 +1,4 @@
-"""The compiled closed loop (issue 5): the whole controller cycle of `sim.run` (driver, HCU,
+"""The compiled closed loop: the whole controller cycle of `sim.run` (driver, HCU,
 plant-side ECUs, plant) compiled by numba, for offline runs and sweeps.
 
 The Python classes stay the readable definition and the baseline (`RunOptions(compiled_loop=False)`,
@@ -23,7 +23,7 @@ import numpy as np
 N_COLUMNS = 17                 # sim.TIMESERIES_COLUMNS
 INT_COLUMNS = (5, 6, 16)       # driver state, gear, engine state
 CHUNK_CYCLES = 2000            # cycles per kernel call: progress and Ctrl-C between calls
-ROW_CHUNK_CYCLES = 200_000     # a sweep variant's (Ctrl-C between calls, a few per second)
+ROW_CHUNK_CYCLES = 200_000     # the same for a sweep variant (no progress; Ctrl-C a few times a second)
 
 
 @functools.cache
@@ -123,6 +123,7 @@ def run(cycle, cal, opts, progress=None):
     """`sim.run` on the compiled loop: the same `RunResult`."""
     from isg_hil import sim
     from isg_hil.kernel.layout import ENERGY_FIELDS
+
     loop = compiled_loop()
     params, states, commands = records_of(cal, opts)
     arrays = cycle_arrays(cycle)
