@@ -58,8 +58,21 @@ def sched_fifo_in_effect(features: list[str]) -> bool:
     return any(f.startswith("SCHED_FIFO") and f != FIFO_REFUSED for f in features)
 
 
+def pin_to_cpus(spec: str) -> str:
+    """Pin this process to the CPUs of `spec` ("1" or "0,1"); what is in effect, for the summary."""
+    try:
+        cpus = {int(part) for part in spec.split(",")}
+        os.sched_setaffinity(0, cpus)
+    except (ValueError, OSError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else f"not CPU numbers: {spec!r}"
+        return f"CPU affinity refused ({reason})"
+    return "CPU affinity " + ",".join(str(c) for c in sorted(cpus))
+
+
 def try_realtime_priority() -> list[str]:
-    """Use what the OS permits: 1 us timer slack and SCHED_FIFO, unless `ISG_HIL_SCHED_FIFO=0`.
+    """Use what the OS permits: 1 us timer slack and SCHED_FIFO, unless `ISG_HIL_SCHED_FIFO=0`;
+    with `ISG_HIL_CPU_AFFINITY=1` (or `0,1`) also pin the process to those CPUs (off by default:
+    on two cores the plant, the HCU and the relay do best when each may take whichever is free).
 
     SCHED_FIFO matters most at a high time scale: three busy processes (plant, HCU, bus relay)
     share two cores, and under the normal scheduler a woken process can wait a few milliseconds
@@ -79,6 +92,8 @@ def try_realtime_priority() -> list[str]:
             features.append(f"SCHED_FIFO {REALTIME_PRIORITY}")
         except OSError:
             features.append(FIFO_REFUSED)
+    if os.environ.get("ISG_HIL_CPU_AFFINITY") and hasattr(os, "sched_setaffinity"):
+        features.append(pin_to_cpus(os.environ["ISG_HIL_CPU_AFFINITY"]))
     return features
 
 
