@@ -42,6 +42,9 @@ def test_a_local_dask_cluster_runs_the_sweep():
     ({"vehicle.mass": [1.0]}, "not a calibration value"),
     ({"soc": [0.95]}, "outside the battery's hard limits"),
     ({"soc": []}, "non-empty list"),
+    ({"regen": ["reg9"]}, "unknown regeneration 'reg9'"),
+    ({"driver": ["robot"]}, "unknown driver 'robot'"),
+    ({"variant": ["base20"]}, "unknown variant 'base20'"),
 ])
 def test_a_bad_variant_is_refused_before_anything_runs(grid, words):
     with pytest.raises((SweepError, ConfigError), match=words):

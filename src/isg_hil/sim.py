@@ -20,6 +20,7 @@ from isg_hil.driver.base import DriverOutput, PedalLag, Perception
 from isg_hil.hcu import VARIANTS, HcuStrategy
 from isg_hil.hcu.pedal import PedalInterpreter
 from isg_hil.hcu.regen import RegenStrategy
+from isg_hil.hcu.variants import REGEN_MODES
 from isg_hil.nodes import BmsNode, BrakeNode, EmsNode, McuNode, TcuNode
 from isg_hil.plant import Actuators, Battery, EngineModel, IsgModel, Plant, PlantState, VehicleModel
 from isg_hil.signals import HcuCommands, IsgMode, VehicleStatus
@@ -85,6 +86,8 @@ def check_options(opts: RunOptions) -> int:
         raise SimulationError(f"--dt {opts.dt:g} s must divide the controller cycle {opts.cycle_s:g} s")
     if opts.driver not in DRIVERS:
         raise SimulationError(f"unknown driver '{opts.driver}' (known: {', '.join(DRIVERS)})")
+    if opts.regen not in REGEN_MODES:
+        raise SimulationError(f"unknown regeneration '{opts.regen}' (known: {', '.join(REGEN_MODES)})")
     return int(round(ratio))
 
 
