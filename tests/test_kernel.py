@@ -53,7 +53,7 @@ def test_every_control_law_gives_the_same_run(law):
 
 @pytest.mark.parametrize("case", [
     {"overrides": {"driver.common.knows_pedal_map": False}},        # eq. 44 linear instead of the learned map
-    {"soc_initial": 0.42},                                           # below SoC_lm: Upsilon > 1 (eq. 11), eq. 12 derates
+    {"soc_initial": 0.42},                                           # below SoC_lm: Upsilon > 1 (eq. 11), eq. 12
     {"soc_initial": 0.74},                                           # above SoC_hm: Upsilon < 1, the DoD limit acts
     {"overrides": {"driver.common.reaction_delay_s": 0.0, "driver.common.pedal_lag_s": 0.0}},
     {"t_from": 780.0, "t_to": 1180.0},                               # the EUDC: fifth gear, 120 km/h

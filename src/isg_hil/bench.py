@@ -34,7 +34,8 @@ def bench_offline(repeats: int) -> dict:
     cycle = load_cycle("nedc", 0.01, 1, None, None)
     best = lambda opts, n: max(cycle.duration_s / sim.run(cycle, cal, opts).wall_s for _ in range(n))
     return {"offline_realtime_factor": best(sim.RunOptions(), 5),
-            "offline_baseline_realtime_factor": best(sim.RunOptions(compiled_loop=False, compiled_plant=False), repeats),
+            "offline_baseline_realtime_factor": best(sim.RunOptions(compiled_loop=False, compiled_plant=False),
+                                                     repeats),
             "offline_python_loop_compiled_plant_realtime_factor": best(sim.RunOptions(compiled_loop=False), repeats),
             "offline_note": (f"whole NEDC, dt = 1 ms, best of 5 (baselines of {repeats}): "
                              + ("the compiled closed loop (isg_hil.kernel)" if kernel.available() else

@@ -107,8 +107,9 @@ def check_finite(state, cycle_s: float) -> None:
     if not all(np.isfinite(values)):
         from isg_hil.sim import SimulationError
 
-        raise SimulationError(f"the compiled loop reached a non-finite state by t = {int(state['cycles_done']) * cycle_s:.2f} s "
-                              "(a calibration value that divides by zero?); --python-loop names the operation")
+        t = int(state["cycles_done"]) * cycle_s
+        raise SimulationError(f"the compiled loop reached a non-finite state by t = {t:.2f} s (a calibration value "
+                              "that divides by zero?); --python-loop names the operation")
 
 
 def records_of(cal, opts):

@@ -5,7 +5,6 @@ the ISG envelope (`plant/isg.py`), the road load (eq. 3) and the driver's knowle
 from __future__ import annotations
 
 from isg_hil.kernel.compiler import compiled
-
 from isg_hil.kernel.interp import curve, pedal_map_inverse
 
 REG3 = 3

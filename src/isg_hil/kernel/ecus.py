@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import math
 
-from isg_hil.kernel.compiler import compiled
-
 from isg_hil.kernel.car import friction, fuel_per_joule, isg_torque_limit
+from isg_hil.kernel.compiler import compiled
 from isg_hil.signals import ClutchRequest, ClutchState, EngineMode, EngineState, IsgMode
 
 

@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import math
 
-from isg_hil.kernel.compiler import compiled
-
 from isg_hil.hcu import torque_split
 from isg_hil.kernel.car import eline
+from isg_hil.kernel.compiler import compiled
 from isg_hil.kernel.interp import curve, pedal_map
 from isg_hil.signals import ClutchRequest, ClutchState, EngineMode, EngineState, IsgMode
 

@@ -181,7 +181,8 @@ def parameters_of(cal: config.Calibration, opts) -> np.ndarray:
     p["c0"], p["c1"], p["c2"] = engine.c0, engine.c1, engine.c2
     p["knee"], p["enrichment_loss"], p["lhv"] = engine.knee, engine.enrichment_loss, engine.lhv
     p["idle_speed"], p["fuel_cut_min"] = ems.idle_speed_rad_s, ems.fuel_cut_min_speed_rad_s
-    p["idle_kp"], p["idle_ki"], p["speed_kp"] = ems.idle_kp_Nm_per_rad_s, ems.idle_ki_Nm_per_rad, ems.speed_kp_Nm_per_rad_s
+    p["idle_kp"], p["idle_ki"] = ems.idle_kp_Nm_per_rad_s, ems.idle_ki_Nm_per_rad
+    p["speed_kp"] = ems.speed_kp_Nm_per_rad_s
     p["firing_speed"] = ems.firing_speed_rad_s
     _set_curve(p, "full_load", engine.full_load)
     _set_curve(p, "efficiency", engine.efficiency)
@@ -190,9 +191,11 @@ def parameters_of(cal: config.Calibration, opts) -> np.ndarray:
     p["isg_torque_base"], p["isg_power_max"], p["isg_crank_torque"] = isg.torque_base, isg.power_max, isg.crank_torque
     p["capacity_J"], p["eta_charge"], p["eta_discharge"] = battery.capacity_J, battery.eta_charge, battery.eta_discharge
     p["soc_hard_min"], p["soc_hard_max"] = bms.soc_hard_min, bms.soc_hard_max
-    p["charge_max"], p["discharge_max"], p["power_taper"] = bms.charge_power_max_W, bms.discharge_power_max_W, bms.power_taper_soc
+    p["charge_max"], p["discharge_max"] = bms.charge_power_max_W, bms.discharge_power_max_W
+    p["power_taper"] = bms.power_taper_soc
 
-    p["clutch_max"], p["launch_kp"], p["launch_ki"] = clutch.torque_max_Nm, clutch.launch_kp_Nm_per_rad_s, clutch.launch_ki_Nm_per_rad
+    p["clutch_max"] = clutch.torque_max_Nm
+    p["launch_kp"], p["launch_ki"] = clutch.launch_kp_Nm_per_rad_s, clutch.launch_ki_Nm_per_rad
     p["lock_slip"], p["open_step"] = clutch.lock_slip_rad_s, clutch.open_rate_Nm_s * opts.cycle_s
     p["static_friction"], p["stick_band"] = clutch.static_friction_factor, clutch.stick_band_rad_s
 

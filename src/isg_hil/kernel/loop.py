@@ -10,9 +10,8 @@ the cycles outside the regulation's tolerance band and the pedal switches (as `m
 
 from __future__ import annotations
 
-from isg_hil.kernel.compiler import compiled
-
 from isg_hil.kernel.car import engine_max_torque
+from isg_hil.kernel.compiler import compiled
 from isg_hil.kernel.driver import PEDAL_PRESSED, lookahead_step, pedal_lag, perceive, pi_step
 from isg_hil.kernel.ecus import brake_force, ems_step, mcu_limits, mcu_step, power_limits, tcu_step
 from isg_hil.kernel.hcu import hcu_step
