@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 STATES = ("H1", "H2,1", "H2,2", "H3")
+PEDAL_PRESSED = 0.005        # a pedal travel above this is a pressed pedal (0.5 %)
 
 
 @dataclass(slots=True)
@@ -18,9 +19,9 @@ class DriverOutput:
 
 def pedal_state_index(alpha: float, beta: float, zero_plus: float) -> int:
     """H-state label from the pedals, for drivers without explicit states."""
-    if alpha > 0.005:
+    if alpha > PEDAL_PRESSED:
         return 0
-    if beta > 0.005:
+    if beta > PEDAL_PRESSED:
         return 3
     return 1 if alpha >= zero_plus else 2
 

@@ -20,8 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-N_COLUMNS = 17                 # sim.TIMESERIES_COLUMNS
-INT_COLUMNS = (5, 6, 16)       # driver state, gear, engine state
+from isg_hil.sim import TIMESERIES_COLUMNS
+
+N_COLUMNS = len(TIMESERIES_COLUMNS)
+INT_COLUMNS = [TIMESERIES_COLUMNS.index(name) for name in ("driver_state", "gear", "engine_state")]
 CHUNK_CYCLES = 2000            # cycles per kernel call: progress and Ctrl-C between calls
 ROW_CHUNK_CYCLES = 200_000     # the same for a sweep variant (no progress; Ctrl-C a few times a second)
 
@@ -43,7 +45,7 @@ def available() -> bool:
 _PACKAGE = Path(__file__).resolve().parents[1]
 COMPILED_SOURCES = sorted(Path(__file__).parent.glob("*.py")) + [
     _PACKAGE / "plant" / "powertrain.py", _PACKAGE / "hcu" / "torque_split.py", _PACKAGE / "signals.py",
-    _PACKAGE / "driver" / "rule_based.py"]
+    _PACKAGE / "driver" / "rule_based.py", _PACKAGE / "driver" / "base.py", _PACKAGE / "metrics.py"]
 
 
 @functools.cache
@@ -141,7 +143,10 @@ def run(cycle, cal, opts, progress=None):
             progress(min(k + CHUNK_CYCLES, n - 1) / max(n - 1, 1))
     wall = time.perf_counter() - started
     s = states[0]
-    timeseries = [tuple(int(x) if j in INT_COLUMNS else x for j, x in enumerate(row)) for row in rows.tolist()]
+    columns = rows.T.tolist()
+    for j in INT_COLUMNS:
+        columns[j] = [int(x) for x in columns[j]]
+    timeseries = list(zip(*columns))
     return sim.RunResult(cycle, opts, opts.cycle_s, cycle.speed_m_s.copy(), log[:, 0].copy(), log[:, 1].copy(),
                          log[:, 2].copy(), log[:, 3].copy(), log[:, 4].astype(bool), log[:, 5] * 1000.0,
                          log[:, 6].copy(), timeseries, {key: float(s[f]) for key, f in ENERGY_FIELDS.items()},

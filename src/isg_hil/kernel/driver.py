@@ -5,11 +5,11 @@ name; see there for the reasoning. `p` is a parameter record, `s` a state record
 
 from __future__ import annotations
 
+from isg_hil.driver.base import PEDAL_PRESSED
 from isg_hil.driver.rule_based import H1, H3, H21, H22
 from isg_hil.kernel.car import known_max_torque, known_pedal_travel, powertrain_braking, road_load, thresholds
 from isg_hil.kernel.compiler import compiled
 
-PEDAL_PRESSED = 0.005        # driver/base.py pedal_state_index
 LAW_SPEED, LAW_2DOF, LAW_ERROR = 0, 1, 2
 
 

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from isg_hil.kernel.car import engine_max_torque
 from isg_hil.kernel.compiler import compiled
-from isg_hil.kernel.driver import PEDAL_PRESSED, lookahead_step, pedal_lag, perceive, pi_step
+from isg_hil.kernel.driver import lookahead_step, pedal_lag, perceive, pi_step
 from isg_hil.kernel.ecus import brake_force, ems_step, mcu_limits, mcu_step, power_limits, tcu_step
 from isg_hil.kernel.hcu import hcu_step
+from isg_hil.metrics import PEDAL_THRESHOLD
 from isg_hil.plant.powertrain import compiled_kernel
 from isg_hil.signals import EngineState, IsgMode
 
@@ -62,7 +63,7 @@ def add_figures(s, k, v_target, band_low, band_high):
     s.error_squares += error * error
     if band_low.shape[0] > 0 and (v_kmh < band_low[k] or v_kmh > band_high[k]):
         s.outside_cycles += 1.0
-    pedal = 2 if s.beta > PEDAL_PRESSED else (0 if s.alpha > PEDAL_PRESSED else 1)
+    pedal = 2 if s.beta > PEDAL_THRESHOLD else (0 if s.alpha > PEDAL_THRESHOLD else 1)     # metrics.pedal_states
     if s.pedal_class >= 0 and pedal != s.pedal_class:
         s.switches += 1
     s.pedal_class = pedal
