@@ -1,28 +1,33 @@
-"""The HCU strategy's pure functions (eq. 9-12, REG1-3) and its reactions to a VehicleStatus."""
+"""The HCU strategy's functions (eq. 9-12, REG1-3) and its reactions to a VehicleStatus."""
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from isg_hil.hcu import VARIANTS, HcuStrategy
-from isg_hil.hcu.regen import RegenStrategy
+from isg_hil import sim
+from isg_hil.hcu.regen import regen_torque
 from isg_hil.hcu.torque_split import isg_capability, soc_factor, split
-from isg_hil.plant import EngineModel
+from isg_hil.options import RunOptions
 from isg_hil.signals import ClutchState, EngineMode, EngineState, IsgMode, VehicleStatus
+from isg_hil.units import RPM
+
+
+def params(cal, regen="reg3", variant="torquesplit"):
+    return sim.Records.of(cal, RunOptions(regen=regen, variant=variant)).params[0]
 
 
 def test_soc_factor_eq_11(cal):
-    c = cal.hcu.soc
-    assert soc_factor(0.57, c, 100.0, 80.0) == 1.0
-    assert soc_factor(c.high + 0.01, c, 100.0, 80.0) == pytest.approx(2.718281828 ** (-c.k_high * 0.01))
-    assert soc_factor(c.low - 1.0, c, 100.0, 80.0) == pytest.approx(100.0 / 80.0, rel=1e-6)   # towards full load
+    p, c = params(cal), cal.hcu.soc
+    assert soc_factor(p, 0.57, 100.0, 80.0) == 1.0
+    assert soc_factor(p, c.high + 0.01, 100.0, 80.0) == pytest.approx(2.718281828 ** (-c.k_high * 0.01))
+    assert soc_factor(p, c.low - 1.0, 100.0, 80.0) == pytest.approx(100.0 / 80.0, rel=1e-6)   # towards full load
 
 
 def test_isg_capability_eq_12(cal):
-    c = cal.hcu.soc
-    assert isg_capability(0.9, c, 50.0) == 50.0
-    assert isg_capability(0.5 * (c.hard_low + c.hard_high), c, 50.0) == pytest.approx(25.0)
-    assert isg_capability(c.hard_low - 0.01, c, 50.0) == 0.0
+    p, c = params(cal), cal.hcu.soc
+    assert isg_capability(p, 0.9, 50.0) == 50.0
+    assert isg_capability(p, 0.5 * (c.hard_low + c.hard_high), 50.0) == pytest.approx(25.0)
+    assert isg_capability(p, c.hard_low - 0.01, 50.0) == 0.0
 
 
 @given(demand=st.floats(0, 200), eline=st.floats(0, 100), cap=st.floats(0, 60), gen=st.floats(0, 60))
@@ -35,31 +40,29 @@ def test_split_delivers_the_demand_whenever_it_can(demand, eline, cap, gen):
 
 
 def test_reg3_never_reads_the_brake_pedal_travel(cal):
-    reg = RegenStrategy("reg3", cal.hcu, cal.vehicle.brake_force_max_N)
+    p = params(cal, "reg3")
     for omega in (120.0, 200.0, 300.0):
-        torques = {reg.torque(omega, 20.0, True, True, beta, 60.0, 0.6) for beta in (0.012, 0.1, 0.5, 1.0)}
+        torques = {regen_torque(p, omega, 20.0, True, beta, 60.0, 0.6) for beta in (0.012, 0.1, 0.5, 1.0)}
         assert len(torques) == 1 and torques.pop() < 0.0
-        assert reg.torque(omega, 20.0, True, False, 0.0, 60.0, 0.6) > reg.torque(omega, 20.0, True, True, 0.1, 60.0, 0.6)
+        assert regen_torque(p, omega, 20.0, False, 0.0, 60.0, 0.6) > regen_torque(p, omega, 20.0, True, 0.1, 60.0, 0.6)
 
 
 def test_reg1_grows_with_travel_and_is_capacity_limited(cal):
-    reg = RegenStrategy("reg1", cal.hcu, cal.vehicle.brake_force_max_N)
-    small = reg.torque(200.0, 24.5, True, True, 0.02, 40.0, 0.6)
-    large = reg.torque(200.0, 24.5, True, True, 0.5, 40.0, 0.6)
+    p = params(cal, "reg1")
+    small = regen_torque(p, 200.0, 24.5, True, 0.02, 40.0, 0.6)
+    large = regen_torque(p, 200.0, 24.5, True, 0.5, 40.0, 0.6)
     assert small > large == -40.0
 
 
 def test_dod_limit_applies_to_reg2_and_reg3_only(cal):
     top = cal.hcu.soc.low + cal.hcu.soc.dod_limit
     for mode, limited in (("reg1", False), ("reg2", True), ("reg3", True)):
-        reg = RegenStrategy(mode, cal.hcu, cal.vehicle.brake_force_max_N)
-        t = reg.torque(200.0, 24.5, True, True, 0.1, 40.0, top + 0.001)
+        t = regen_torque(params(cal, mode), 200.0, 24.5, True, 0.1, 40.0, top + 0.001)
         assert (t == 0.0) == limited
 
 
 def test_regen_fades_out_at_low_engine_speed(cal):
-    reg = RegenStrategy("reg3", cal.hcu, cal.vehicle.brake_force_max_N)
-    assert reg.torque(1000 * 3.14159265 / 30, 20.0, True, True, 0.1, 60.0, 0.6) == 0.0
+    assert regen_torque(params(cal, "reg3"), 1000 * RPM, 20.0, True, 0.1, 60.0, 0.6) == 0.0
 
 
 def driving_status(**kw):
@@ -73,8 +76,7 @@ def driving_status(**kw):
 
 
 def make_hcu(cal, variant="torquesplit", regen="reg3"):
-    v = VARIANTS[variant]
-    return HcuStrategy(cal, v, regen, EngineModel(getattr(cal.ems, v.engine), cal.ems).eline)
+    return sim.Hcu(cal, RunOptions(variant=variant, regen=regen))
 
 
 def test_hcu_releases_to_fuel_cut_and_regen(cal):

@@ -49,7 +49,7 @@ frames = st.lists(st.builds(
 @given(frames)
 def test_random_frames_never_crash_the_hcu_and_never_pass_unchecked(batch):
     cal = config.load_calibration()
-    node = HcuNode(QueueBus(batch), CONTRACT, sim.build_hcu(cal, sim.RunOptions()), 0.01)
+    node = HcuNode(QueueBus(batch), CONTRACT, sim.Hcu(cal, sim.RunOptions()), 0.01)
     before = CONTRACT.status_defaults()
     node.receive()
     node.step()

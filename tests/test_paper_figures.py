@@ -4,7 +4,7 @@ import pytest
 
 from conftest import summary_of
 
-pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("both_loops")]
+pytestmark = pytest.mark.slow
 
 
 def test_figures_9_10_21_pi_driver_oscillates_only_with_reg3():

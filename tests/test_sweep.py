@@ -1,4 +1,4 @@
-"""Batch sweeps: every variant runs with its own parameters, on any concurrent.futures executor."""
+"""Sweeps: every point runs with its own parameters, on any concurrent.futures executor."""
 
 from concurrent.futures import ThreadPoolExecutor
 
@@ -6,13 +6,13 @@ import pytest
 
 import isg_hil
 from isg_hil.config import ConfigError
-from isg_hil.batch import SweepError, variants_of
+from isg_hil.sweeps import SweepError, points_of
 
 GRID = {"soc": [0.5, 0.6], "vehicle.mass_kg": [1300.0, 1564.0]}
 
 
 def test_the_grid_is_every_combination_and_each_row_carries_its_own_parameters():
-    assert variants_of(GRID) == [{"soc": 0.5, "vehicle.mass_kg": 1300.0}, {"soc": 0.5, "vehicle.mass_kg": 1564.0},
+    assert points_of(GRID) == [{"soc": 0.5, "vehicle.mass_kg": 1300.0}, {"soc": 0.5, "vehicle.mass_kg": 1564.0},
                                  {"soc": 0.6, "vehicle.mass_kg": 1300.0}, {"soc": 0.6, "vehicle.mass_kg": 1564.0}]
     rows = isg_hil.sweep(GRID, t_to=30.0)
     assert [(r["soc"], r["vehicle.mass_kg"]) for r in rows] == [(0.5, 1300.0), (0.5, 1564.0), (0.6, 1300.0), (0.6, 1564.0)]
@@ -51,24 +51,35 @@ def test_a_bad_variant_is_refused_before_anything_runs(grid, words):
         isg_hil.sweep(grid, t_to=5.0)
 
 
-def test_the_compiled_rows_are_the_python_loops_rows():
-    """The compiled sweep computes its figures as it goes; `metrics` on the Python loop's log is the definition."""
+def test_a_rows_figures_added_up_while_driving_are_the_metrics_of_the_logged_run(cal):
+    """A sweep row is added up inside the loop (no log); `metrics` on the logged run is the definition."""
+    from isg_hil import config, metrics, sim
+    from isg_hil.cycles import load_cycle
+    from isg_hil.options import RunOptions
+
     grid = [{"soc": 0.45, "driver": "pi"}, {"vehicle.mass_kg": 1450.0, "regen": "reg1"},
             {"driver.lookahead.lookahead_time_s": 2.0, "dt": 0.005}, {"variant": "base16"}]
-    compiled = isg_hil.sweep(grid, t_from=0.0, t_to=200.0)
-    python = isg_hil.sweep(grid, t_from=0.0, t_to=200.0, compiled=False)
-    assert len(compiled) == len(python) == 4
-    for a, b in zip(compiled, python):
-        a, b = dict(a), dict(b)
-        assert a.pop("realtime_factor") > 10 * b.pop("realtime_factor")
-        assert a.keys() == b.keys()
-        for key in a:
-            assert a[key] == (pytest.approx(b[key], rel=1e-9, abs=1e-12) if isinstance(b[key], float) else b[key]), key
-        assert b["pedal_switches"] > 0 and b["regen_kJ"] >= 0 and b["distance_km"] > 0.9
+    rows = isg_hil.sweep(grid, t_from=0.0, t_to=200.0)
+    assert [r["point"] for r in rows] == [0, 1, 2, 3] and rows[3]["variant"] == "base16"
+    for point, row in zip(grid, rows):
+        run = {k: v for k, v in point.items() if k in ("soc", "driver", "regen", "variant", "dt")}
+        opts = RunOptions(driver=run.get("driver", "lookahead"), regen=run.get("regen", "reg3"),
+                          variant=run.get("variant", "torquesplit"), soc_initial=run.get("soc"),
+                          dt=run.get("dt", 0.001))
+        point_cal = config.with_overrides(cal, {k: v for k, v in point.items() if k not in run})
+        result = sim.run(load_cycle("nedc", 0.01, 1, 0.0, 200.0), point_cal, opts)
+        s = metrics.summarise(result, point_cal.vehicle.mass_kg, point_cal.ems.fuel_density_kg_per_L, "nedc", 1)
+        expected = {"distance_km": s["distance_km"], "fuel_l_per_100km": s["fuel"]["l_per_100km"],
+                    "soc_end": float(result.soc[-1]), "regen_kJ": s["energy_kJ"]["regen"],
+                    "speed_rms_kmh": s["speed_error_kmh"]["rms"], "pedal_switches": s["pedal"]["switches"],
+                    "outside_tolerance_s": s["speed_error_kmh"]["outside_tolerance_s"]}
+        for key, value in expected.items():
+            assert row[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (point, key)
+        assert row["pedal_switches"] > 0 and row["distance_km"] > 0.9
 
 
 def test_a_plant_step_that_does_not_divide_the_cycle_is_refused():
-    with pytest.raises(SweepError, match="variant 0: --dt 0.003 s must divide"):
+    with pytest.raises(SweepError, match="point 0: --dt 0.003 s must divide"):
         isg_hil.sweep({"dt": [0.003]}, t_to=5.0)
     with pytest.raises(SweepError, match="not a number"):
         isg_hil.sweep({"dt": ["fast"]}, t_to=5.0)

@@ -8,9 +8,8 @@ Vehicle System Dynamics 48(3), 2010. Equation numbers in docstrings are the pape
 __version__ = "0.1.0"
 
 
-def sweep(grid, cycle: str = "nedc", repeat: int = 1, t_from=None, t_to=None, executor=None, ecus=None,
-          compiled: bool = True):
-    """Run parameter variants of the closed loop; one summary row each (see `isg_hil.batch`)."""
-    from isg_hil.batch import sweep as run_sweep
+def sweep(grid, cycle: str = "nedc", repeat: int = 1, t_from=None, t_to=None, executor=None, ecus=None):
+    """Run the points of a parameter grid on the closed loop; one summary row each (`isg_hil.sweeps`)."""
+    from isg_hil.sweeps import sweep as run_sweep
 
-    return run_sweep(grid, cycle, repeat, t_from, t_to, executor, ecus, compiled)
+    return run_sweep(grid, cycle, repeat, t_from, t_to, executor, ecus)

@@ -8,28 +8,25 @@ stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import sys
 from pathlib import Path
 
-from isg_hil import config, metrics, sim
-from isg_hil.cycles import CYCLES, CycleError
-from isg_hil.driver import DRIVERS
-from isg_hil.hcu import REGEN_MODES, VARIANTS
+from isg_hil import config, jit, sim
 from isg_hil.bus.codec import ContractError
 from isg_hil.bus.embedded import EmbeddedBusError
 from isg_hil.bus.selection import BusSelectionError
 from isg_hil.bus.trace import TraceError
+from isg_hil.cycles import CYCLES, CycleError
+from isg_hil.options import DRIVERS, REGEN_MODES, VARIANTS, SimulationError
 from isg_hil.plot import PlotError, plot_run
 from isg_hil.run_inputs import prepare_run
+from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
-from isg_hil.shell.common import BenchError
+from isg_hil.shell.common import ShellError
+from isg_hil.sweeps import SweepError
 
-from isg_hil.batch import SweepError  # noqa: E402
-
-USER_ERRORS = (config.ConfigError, CycleError, sim.SimulationError, PlotError, ContractError, BusSelectionError,
-               BenchError, TraceError, EmbeddedBusError, SweepError)
+USER_ERRORS = (config.ConfigError, CycleError, SimulationError, PlotError, ContractError, BusSelectionError,
+               ShellError, TraceError, EmbeddedBusError, SweepError)
 
 
 class UserError(Exception):
@@ -72,7 +69,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
 def cmd_sweep(args) -> int:
     from concurrent.futures import ProcessPoolExecutor
 
-    from isg_hil.batch import load_sweep_file, sweep, write_table
+    from isg_hil.sweeps import load_sweep_file, sweep, write_table
 
     spec = load_sweep_file(args.file)
     executor = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
@@ -87,10 +84,10 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def cmd_bench(args) -> int:
-    from isg_hil import bench
+def cmd_benchmark(args) -> int:
+    from isg_hil import benchmarks
 
-    return bench.main(args)
+    return benchmarks.main(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,10 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_options(p)
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<timestamp>)")
     p.add_argument("--quiet", action="store_true", help="print only the run directory")
-    p.add_argument("--python-loop", action="store_true",
-                   help="the Python closed loop (driver, HCU, ECUs) instead of the compiled one, compiled plant integrator")
-    p.add_argument("--plain-plant", action="store_true",
-                   help="the Python closed loop with the plain Python plant integrator too (the benchmark baseline)")
+    p.add_argument("--python", action="store_true",
+                   help="run the model as plain Python (the same code, numba's NUMBA_DISABLE_JIT=1; about 100x slower)")
 
     p = sub.add_parser("plot", help="draw the figures of a run directory or of a trace")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR_OR_TRACE")
@@ -115,14 +110,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time scale a trace was recorded at (default: its summary.json, else 1)")
     p.add_argument("--format", action="append", choices=("png", "svg"), help="figure format (default png)")
     p = sub.add_parser("sweep", help="run the parameter variants of a sweep file; one summary row each")
-    p.add_argument("file", type=Path, help="TOML: cycle, from_s, to_s, repeat and a [grid] (or [[variants]])")
+    p.add_argument("file", type=Path, help="TOML: cycle, from_s, to_s, repeat and a [grid] (or [[points]])")
     p.add_argument("--out", type=Path, default=None, help="table, .csv or .parquet (default FILE.csv)")
     p.add_argument("--workers", type=_repeat, default=1, help="processes (default 1)")
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
-    p = sub.add_parser("bench", help="benchmarks: our figures next to baselines measured in the same run")
+    p = sub.add_parser("benchmark", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
-    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "bench": cmd_bench, "sweep": cmd_sweep,
+    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "sweep": cmd_sweep,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
     return parser
 
@@ -140,17 +135,16 @@ def _progress(quiet: bool):
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    if args.python and jit.ENABLED:
+        return _rerun_as_python()
     cal, opts, cycle, out = prepare_run(args)
-    opts.compiled_plant = not args.plain_plant
-    opts.compiled_loop = not (args.python_loop or args.plain_plant)
     bar, progress = _progress(args.quiet)
     if bar is not None:
         with bar:
             result = sim.run(cycle, cal, opts, progress)
     else:
         result = sim.run(cycle, cal, opts)
-    summary = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, args.cycle, args.repeat)
-    summary["segment_s"] = [args.t_from or 0.0, args.t_to if args.t_to is not None else None]
+    summary = summary_of(result, cal, args.cycle, args.repeat, (args.t_from, args.t_to))
     write_run(out, summary, result.timeseries)
     if args.quiet:
         print(out)
@@ -159,37 +153,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_run(out: Path, summary: dict, rows: list) -> None:
-    with (out / "timeseries.csv").open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(sim.TIMESERIES_COLUMNS)
-        writer.writerows([f"{x:.6g}" if isinstance(x, float) else x for x in row] for row in rows)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+def _rerun_as_python() -> int:
+    """This command again in a process whose model runs as plain Python (numba's own switch)."""
+    import os
+    import subprocess
 
-
-def print_summary(out: Path, s: dict) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title=f"{s['cycle']} x{s['repeat']}  driver={s['driver']} regen={s['regen']} variant={s['variant']}")
-    table.add_column("figure")
-    table.add_column("value", justify="right")
-    e, err = s["energy_kJ"], s["speed_error_kmh"]
-    for name, value in [
-        ("distance", f"{s['distance_km']:.3f} km"),
-        ("speed error rms / max", f"{err['rms']:.2f} / {err['max_abs']:.2f} km/h"),
-        ("outside tolerance", f"{err['outside_tolerance_s']:.2f} s"),
-        ("pedal switches", f"{s['pedal']['switches']} ({s['pedal']['switches_per_min']:.2f}/min)"),
-        ("air / roll", f"{e['air']:.0f} / {e['roll']:.0f} kJ"),
-        ("engine loss / kinetic", f"{e['engine_loss']:.0f} / {e['kinetic']:.0f} kJ"),
-        ("mech brake / regen", f"{e['mech_brake']:.0f} / {e['regen']:.0f} kJ"),
-        ("SoC start -> end", f"{s['soc']['start']:.3f} -> {s['soc']['end']:.3f}"),
-        ("fuel", f"{s['fuel']['grams']:.1f} g, {s['fuel']['l_per_100km']:.2f} L/100 km"),
-        ("real-time factor", f"{s['realtime_factor']:.0f}x"),
-    ]:
-        table.add_row(name, value)
-    Console().print(table)
-    print(out)
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    return subprocess.call([sys.executable, "-m", "isg_hil.cli", *sys.argv[1:]], env=env)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

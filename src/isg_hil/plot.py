@@ -181,17 +181,18 @@ def plot_operating_points(run: Path, ts: dict, out_dir: Path, formats, baseline:
     """Figure 23: engine operating points (running, positive torque) over the BSFC map."""
     import matplotlib.pyplot as plt
 
-    from isg_hil import config
-    from isg_hil.hcu import VARIANTS
-    from isg_hil.plant import EngineModel
+    from isg_hil import config, sim
+    from isg_hil.options import VARIANTS, RunOptions
+    from isg_hil.plant import engine
+    from isg_hil.units import RPM
 
     variant = run_metadata(run).get("variant", "torquesplit")
     cal = config.load_calibration()
-    engine = EngineModel(getattr(cal.ems, VARIANTS[variant if variant in VARIANTS else "torquesplit"].engine), cal.ems)
+    p = sim.Records.of(cal, RunOptions(variant=variant if variant in VARIANTS else "torquesplit")).params[0]
     rpm = np.linspace(800, 6000, 80)
-    torque_max = np.array([engine.max_torque(n * np.pi / 30) for n in rpm])
+    torque_max = np.array([engine.max_torque(p, n * RPM) for n in rpm])
     torque = np.linspace(5, torque_max.max(), 70)
-    bsfc = np.array([[engine.bsfc(n * np.pi / 30, q) if q <= engine.max_torque(n * np.pi / 30) else np.nan
+    bsfc = np.array([[engine.bsfc(p, n * RPM, q) if q <= engine.max_torque(p, n * RPM) else np.nan
                       for n in rpm] for q in torque])
 
     fig, ax = plt.subplots(figsize=(9, 6), constrained_layout=True)
@@ -200,7 +201,7 @@ def plot_operating_points(run: Path, ts: dict, out_dir: Path, formats, baseline:
     ax.clabel(contours, fmt="%d", fontsize=7)
     ax.plot(rpm, torque_max, "k", lw=1.4, label="full load")
     eline_rpm = np.linspace(1000, 6000, 60)
-    ax.plot(eline_rpm, [engine.eline(n * np.pi / 30) for n in eline_rpm], "k:", lw=1.2, label="E-line (best BSFC)")
+    ax.plot(eline_rpm, [engine.eline(p, n * RPM) for n in eline_rpm], "k:", lw=1.2, label="E-line (best BSFC)")
 
     def points(series):
         on = (series["engine_torque_Nm"] > 0.5) & (series["engine_speed_rpm"] > 500)

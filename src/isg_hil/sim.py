@@ -1,179 +1,37 @@
-"""The offline closed loop: driver, HCU, plant-side ECUs and plant in one process, no bus, no clock.
-
-Each controller cycle (10 ms by default): the driver reads the cycle and the vehicle speed; the
-ECUs report their status; the HCU answers with commands; the ECUs turn the commands into actuator
-inputs; the plant integrates several plant steps (1 ms by default) with them held.
-"""
+"""The offline closed loop: driver, HCU, plant-side ECUs and plant in one process, no bus, no clock,
+as fast as the CPU allows (`loop.run_cycles`, compiled by numba unless `NUMBA_DISABLE_JIT=1`).
+A run is cut into chunks of cycles, for progress and Ctrl-C between them; after each chunk the
+state is checked to be finite (the compiled code divides without raising, `jit`)."""
 
 from __future__ import annotations
 
+import operator
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from isg_hil import config
+from isg_hil import config, jit, loop, records
 from isg_hil.cycles import DriveCycle
-from isg_hil.driver import ConventionalPiDriver, DriverKnowledge, RuleBasedDriver
-from isg_hil.driver.base import DriverOutput, PedalLag, Perception
-from isg_hil.hcu import VARIANTS, HcuStrategy
-from isg_hil.hcu.pedal import PedalInterpreter
-from isg_hil.hcu.regen import RegenStrategy
-from isg_hil.hcu.variants import REGEN_MODES
-from isg_hil.nodes import BmsNode, BrakeNode, EmsNode, McuNode, TcuNode
-from isg_hil.plant import Actuators, Battery, EngineModel, IsgModel, Plant, PlantState, VehicleModel
-from isg_hil.signals import HcuCommands, IsgMode, VehicleStatus
+from isg_hil.driver.scripted import NO_SCRIPT
+from isg_hil.options import VARIANTS, RunOptions, SimulationError, check_options
+from isg_hil.signals import HcuCommands, VehicleStatus
 
 TIMESERIES_COLUMNS = (
     "t_s", "v_target_kmh", "v_kmh", "alpha", "beta", "driver_state", "gear", "engine_speed_rpm",
     "engine_torque_Nm", "isg_speed_rpm", "isg_torque_Nm", "clutch_torque_Nm", "clutch_slip_rad_s",
     "brake_force_N", "soc", "fuel_rate_g_s", "engine_state",
 )
+INT_COLUMNS = [TIMESERIES_COLUMNS.index(name) for name in ("driver_state", "gear", "engine_state")]
+ENERGY_FIELDS = {"air": "e_air", "roll": "e_roll", "engine_loss": "e_engine_loss", "mech_brake": "e_mech_brake",
+                 "regen": "e_regen", "clutch_slip": "e_clutch_slip", "isg_motoring": "e_isg_motoring",
+                 "isg_generating": "e_isg_generating"}
+CHUNK_CYCLES = 2000            # cycles per call: progress and Ctrl-C between calls
+ROW_CHUNK_CYCLES = 200_000     # the same for a sweep variant (no progress; Ctrl-C a few times a second)
+NO_BAND = np.zeros(0)
 
-
-RPM_PER_RAD_S = 30.0 / 3.141592653589793
-
-
-DRIVERS = ("pi", "lookahead")
-
-
-class SimulationError(ValueError):
-    """Options that cannot run (one-line message)."""
-
-
-@dataclass
-class RunOptions:
-    driver: str = "lookahead"
-    regen: str = "reg3"
-    variant: str = "torquesplit"
-    dt: float = 0.001
-    cycle_s: float = 0.01
-    log_every_s: float = 0.05
-    soc_initial: float | None = None
-    compiled_plant: bool = True       # the numba-compiled plant integrator if numba is installed (False: plain Python)
-    compiled_loop: bool = True        # the whole closed loop compiled (isg_hil.kernel) where numba allows; False: Python
-
-
-@dataclass
-class Car:
-    """Everything on the plant side plus the HCU, wired from one calibration."""
-
-    plant: Plant
-    state: PlantState
-    ems: EmsNode
-    mcu: McuNode
-    tcu: TcuNode
-    bms: BmsNode
-    brakes: BrakeNode
-    regen_mode: str                    # the regeneration in effect (the variant may have none)
-    knowledge: DriverKnowledge
-    battery: Battery
-    vehicle: VehicleModel
-    steps_per_cycle: int
-    power_limits: tuple = (0.0, 0.0)   # the BMS's (charge, discharge) limits of this cycle
-    isg_limits: tuple = (0.0, 0.0)     # the MCU's (motoring, generating) limits of this cycle
-
-
-def check_options(opts: RunOptions) -> int:
-    """The plant steps per controller cycle, or a one-line SimulationError for options that cannot run."""
-    if opts.variant not in VARIANTS:
-        raise SimulationError(f"unknown variant '{opts.variant}' (known: {', '.join(VARIANTS)})")
-    if not 0 < opts.dt <= opts.cycle_s:
-        raise SimulationError(f"--dt must be > 0 and at most the controller cycle {opts.cycle_s:g} s, got {opts.dt:g}")
-    ratio = opts.cycle_s / opts.dt
-    if abs(ratio - round(ratio)) > 1e-6:
-        raise SimulationError(f"--dt {opts.dt:g} s must divide the controller cycle {opts.cycle_s:g} s")
-    if opts.driver not in DRIVERS:
-        raise SimulationError(f"unknown driver '{opts.driver}' (known: {', '.join(DRIVERS)})")
-    if opts.regen not in REGEN_MODES:
-        raise SimulationError(f"unknown regeneration '{opts.regen}' (known: {', '.join(REGEN_MODES)})")
-    return int(round(ratio))
-
-
-def build_car(cal: config.Calibration, opts: RunOptions) -> Car:
-    steps_per_cycle = check_options(opts)
-    variant = VARIANTS[opts.variant]
-    engine = EngineModel(getattr(cal.ems, variant.engine), cal.ems)
-    isg = IsgModel(cal.mcu) if variant.has_isg else None
-    vehicle = VehicleModel(cal.vehicle, cal.tcu, engine.inertia, isg.inertia if isg else 0.0)
-    battery = Battery(cal.bms, cal.mcu)
-    plant = Plant(engine, isg, vehicle, battery, cal.tcu.clutch.static_friction_factor,
-                  cal.tcu.clutch.stick_band_rad_s, opts.dt, compiled=opts.compiled_plant)
-    soc0 = cal.bms.soc_initial if opts.soc_initial is None else opts.soc_initial
-    state = PlantState(omega=cal.ems.idle_speed_rad_s, v=0.0, soc=soc0)
-    regen_mode = variant.effective_regen(opts.regen)
-    regen_model = RegenStrategy(regen_mode, cal.hcu, cal.vehicle.brake_force_max_N)
-    knowledge = DriverKnowledge(vehicle, engine, isg if variant.torque_split else None, regen_model,
-                                cal.ems.fuel_cut_min_speed_rad_s, cal.ems.idle_speed_rad_s,
-                                PedalInterpreter(cal.hcu.pedal) if cal.driver.common.knows_pedal_map else None)
-    return Car(plant, state, EmsNode(engine, cal.ems, opts.cycle_s), McuNode(isg, battery),
-               TcuNode(cal.tcu, cal.ems.idle_speed_rad_s, opts.cycle_s), BmsNode(cal.bms, battery),
-               BrakeNode(cal.vehicle.brake_force_max_N, blended=regen_mode in ("reg1", "reg2")), regen_mode,
-               knowledge, battery, vehicle, steps_per_cycle)
-
-
-def build_hcu(cal: config.Calibration, opts: RunOptions) -> HcuStrategy:
-    """Our HCU strategy; it knows the engine only through its calibrated E-line."""
-    if opts.variant not in VARIANTS:
-        raise SimulationError(f"unknown variant '{opts.variant}' (known: {', '.join(VARIANTS)})")
-    variant = VARIANTS[opts.variant]
-    eline = EngineModel(getattr(cal.ems, variant.engine), cal.ems).eline
-    return HcuStrategy(cal, variant, opts.regen, eline, opts.cycle_s)
-
-
-def check_cycle_sampling(cycle: DriveCycle, opts: RunOptions) -> None:
-    if abs(cycle.dt - opts.cycle_s) > 1e-12:
-        raise SimulationError(f"the cycle is sampled every {cycle.dt:g} s, the controllers run every {opts.cycle_s:g} s")
-
-
-def build_driver(name: str, cycle: DriveCycle, cal: config.Calibration, knowledge: DriverKnowledge, cycle_s: float):
-    if name == "pi":
-        return ConventionalPiDriver(cycle, cal.driver, cycle_s)
-    if name == "lookahead":
-        return RuleBasedDriver(cycle, cal.driver, knowledge, cycle_s)
-    raise SimulationError(f"unknown driver '{name}' (known: {', '.join(DRIVERS)})")
-
-
-def read_status(car: Car, drv: DriverOutput, status: VehicleStatus, brake_switch_above: float) -> None:
-    """Fill the HCU's view from the sensors and the ECUs' last cycle (what the status frames carry)."""
-    s, ems, mcu, tcu, bms = car.state, car.ems, car.mcu, car.tcu, car.bms
-    omega = s.omega
-    status.accel_pedal, status.brake_pedal = drv.alpha, drv.beta
-    status.brake_switch = drv.beta > brake_switch_above
-    status.vehicle_speed = s.v
-    status.gear_select, status.clutch_open_request = drv.gear_select, drv.clutch_open
-    status.engine_speed = omega
-    status.engine_torque = ems.brake_torque
-    status.engine_torque_max = ems.engine.max_torque(omega)
-    status.engine_torque_min = ems.engine.min_torque(omega)
-    status.engine_state = ems.state
-    status.fuel_rate = ems.fuel_rate_kg_s * 1000.0
-    charge, discharge = bms.power_limits(s.soc)
-    motor, generator = mcu.limits(omega, charge, discharge, bms.contactor_closed)
-    car.power_limits = (charge, discharge)
-    car.isg_limits = (motor, generator)
-    status.isg_speed, status.isg_torque = omega, mcu.torque
-    status.isg_motor_limit, status.isg_generator_limit = motor, generator
-    status.gear_actual, status.clutch_state = tcu.gear, tcu.state
-    status.clutch_slip = s.slip
-    status.soc = s.soc
-    status.battery_voltage, status.battery_current = bms.voltage, bms.current
-    status.charge_power_limit, status.discharge_power_limit = charge, discharge
-    status.contactor_closed = bms.contactor_closed
-
-
-def apply_commands(car: Car, cmd: HcuCommands, drv: DriverOutput, act: Actuators) -> None:
-    """One cycle of the plant-side ECUs: the latest HCU commands become actuator inputs."""
-    s = car.state
-    act.combustion_torque, act.fuel_per_joule = car.ems.step(cmd, s.omega)
-    motor, generator = car.isg_limits               # read this cycle by read_status
-    act.isg_torque = car.mcu.step(cmd, motor, generator, car.bms.contactor_closed)
-    act.isg_regen = cmd.isg_mode == IsgMode.REGEN
-    car.bms.step(cmd.contactor_request, s.soc, act.isg_torque, s.omega)
-    act.gear, act.clutch_torque = car.tcu.step(cmd, s.omega, s.slip, s.stuck)
-    regen_torque = act.isg_torque if act.isg_regen else 0.0
-    act.brake_force = car.brakes.force(drv.beta, regen_torque, car.vehicle.speed_ratio(act.gear))
+assert len(TIMESERIES_COLUMNS) == loop.ROW_COLUMNS
 
 
 @dataclass
@@ -196,75 +54,146 @@ class RunResult:
     wall_s: float = 0.0
     stalls: int = 0
     regen_effective: str = "off"
+    loop: str = jit.LOOP            # "compiled" or "python": what ran the model
 
 
-class Recorder:
-    """The per-cycle logs of a run and the 20 Hz timeseries; shared by the offline and bus loops."""
+def check_cycle_sampling(cycle: DriveCycle, opts: RunOptions) -> None:
+    if abs(cycle.dt - opts.cycle_s) > 1e-12:
+        raise SimulationError(f"the cycle is sampled every {cycle.dt:g} s, the controllers run every {opts.cycle_s:g} s")
 
-    def __init__(self, cycle: DriveCycle, opts: RunOptions):
-        n = len(cycle.speed_m_s)
-        self.cycle, self.opts = cycle, opts
-        self.v, self.alpha, self.beta, self.soc, self.engine_on, self.fuel, self.dist = (np.empty(n) for _ in range(7))
-        self.rows: list[tuple] = []
-        self.log_every = max(1, int(round(opts.log_every_s / opts.cycle_s)))
-        self.count = 0
 
-    def record(self, k: int, car: Car, drv: DriverOutput, act: Actuators) -> None:
-        s = car.state
-        self.v[k], self.alpha[k], self.beta[k], self.soc[k] = s.v, drv.alpha, drv.beta, s.soc
-        self.engine_on[k] = car.ems.running
-        self.fuel[k], self.dist[k] = s.fuel_kg, s.distance_m
-        self.count = k + 1
-        if k % self.log_every == 0:
-            rpm = s.omega * RPM_PER_RAD_S
-            self.rows.append((k * self.opts.cycle_s, self.cycle.speed_m_s[k] * 3.6, s.v * 3.6, drv.alpha, drv.beta,
-                              drv.state, act.gear, rpm, car.ems.brake_torque, rpm, act.isg_torque, s.clutch_torque,
-                              s.slip, act.brake_force, s.soc, car.ems.fuel_rate_kg_s * 1000.0, int(car.ems.state)))
+def cycle_arrays(cycle: DriveCycle):
+    """(target speed, gear, clutch open, gear change) of a `DriveCycle`, as the loop takes them."""
+    return (np.ascontiguousarray(cycle.speed_m_s, dtype=np.float64), np.ascontiguousarray(cycle.gear, dtype=np.int64),
+            np.ascontiguousarray(cycle.clutch_open, dtype=np.bool_),
+            np.ascontiguousarray(cycle.gear_change, dtype=np.bool_))
 
-    def result(self, car: Car, wall_s: float) -> RunResult:
-        """The run so far (a run stopped early is cut to the cycles it completed)."""
-        n, s, opts = self.count, car.state, self.opts
-        cycle = self.cycle if n == len(self.cycle.speed_m_s) else self.cycle.truncated(n)
-        return RunResult(cycle, opts, opts.cycle_s, cycle.speed_m_s.copy(), self.v[:n].copy(), self.alpha[:n].copy(),
-                         self.beta[:n].copy(), self.soc[:n].copy(), self.engine_on[:n].copy(), self.fuel[:n] * 1000.0,
-                         self.dist[:n].copy(), self.rows, dict(s.energy), s.fuel_kg, s.distance_m, wall_s,
-                         car.ems.stalls, car.regen_mode)
+
+@dataclass
+class Records:
+    """The records of one run (each a one-element record array): the parameters with their derived
+    values (`loop.derive`) and the initial states."""
+
+    params: np.ndarray
+    state: np.ndarray
+    status: np.ndarray
+    hcu: np.ndarray
+    commands: np.ndarray
+
+    @classmethod
+    def of(cls, cal: config.Calibration, opts: RunOptions) -> "Records":
+        try:
+            params = records.parameters(cal, opts)
+        except config.ConfigError as exc:
+            raise SimulationError(str(exc)) from None
+        loop.derive(params)
+        return cls(params, records.initial_state(params), records.new(records.STATUS), records.initial_hcu_state(),
+                   records.new(records.COMMANDS))
+
+
+def check_finite(state, cycle_s: float) -> None:
+    """Stop at the first non-finite state (the compiled loop divides without raising)."""
+    values = [float(state[name]) for name in ("omega", "v", "soc", "fuel_kg", "alpha", "beta")]
+    if not all(np.isfinite(values)):
+        t = int(state["cycles_done"]) * cycle_s
+        raise SimulationError(f"the closed loop reached a non-finite state by t = {t:.2f} s (a calibration value "
+                              "that divides by zero?); NUMBA_DISABLE_JIT=1 runs it as Python, which names the operation")
+
+
+def timeseries_of(rows: np.ndarray) -> list:
+    """The 20 Hz rows as tuples, with the integer columns as int."""
+    columns = rows.T.tolist()
+    for j in INT_COLUMNS:
+        columns[j] = [int(x) for x in columns[j]]
+    return list(zip(*columns))
+
+
+def result_of(cycle: DriveCycle, opts: RunOptions, s, log: np.ndarray, rows: np.ndarray, wall_s: float) -> RunResult:
+    """The `RunResult` of the first `s.cycles_done` cycles of a run."""
+    n = int(s["cycles_done"])
+    if n < len(cycle.speed_m_s):
+        cycle = cycle.truncated(n)
+        log, rows = log[:n], rows[:(n - 1) // int(round(opts.log_every_s / opts.cycle_s)) + 1 if n else 0]
+    return RunResult(cycle, opts, opts.cycle_s, cycle.speed_m_s.copy(), log[:, 0].copy(), log[:, 1].copy(),
+                     log[:, 2].copy(), log[:, 3].copy(), log[:, 4].astype(bool), log[:, 5] * 1000.0,
+                     log[:, 6].copy(), timeseries_of(rows), {key: float(s[f]) for key, f in ENERGY_FIELDS.items()},
+                     float(s["fuel_kg"]), float(s["distance_m"]), wall_s, int(s["stalls"]),
+                     VARIANTS[opts.variant].effective_regen(opts.regen))
+
+
+def log_arrays(n: int, opts: RunOptions) -> tuple[np.ndarray, np.ndarray]:
+    """The per-cycle log and the timeseries rows of an n-cycle run."""
+    log_every = max(1, int(round(opts.log_every_s / opts.cycle_s)))
+    return np.zeros((n, loop.LOG_COLUMNS)), np.zeros(((n - 1) // log_every + 1, loop.ROW_COLUMNS))
 
 
 def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
-        progress: Callable[[float], None] | None = None) -> RunResult:
-    """Drive `cycle` closed loop as fast as the CPU allows: on the compiled loop (`isg_hil.kernel`)
-    when it can, else on the Python classes below (the definition and the benchmark baseline)."""
+        progress: Callable[[float], None] | None = None, script: np.ndarray = NO_SCRIPT) -> RunResult:
+    """Drive `cycle` closed loop; `script` holds scripted pedals per cycle (`driver.scripted`)."""
     check_cycle_sampling(cycle, opts)
     check_options(opts)
-    if opts.compiled_loop and opts.compiled_plant:
-        from isg_hil import kernel
-
-        if kernel.usable(cal, opts):
-            return kernel.run(cycle, cal, opts, progress)
-    car = build_car(cal, opts)
-    hcu = build_hcu(cal, opts)
-    driver = build_driver(opts.driver, cycle, cal, car.knowledge, opts.cycle_s)
-    brake_switch_above = cal.hcu.pedal.brake_switch_above
+    r = Records.of(cal, opts)
+    arrays = cycle_arrays(cycle)
     n = len(cycle.speed_m_s)
-    rec = Recorder(cycle, opts)
-    progress_every = max(1, n // 200)
-    status, act = VehicleStatus(), Actuators()
-    s, plant, steps = car.state, car.plant, car.steps_per_cycle
-    lag = PedalLag(cal.driver.common.pedal_lag_s, opts.cycle_s)
-    perceive = Perception(cal.driver.common.reaction_delay_s, opts.cycle_s)
+    log, rows = log_arrays(n, opts)
     started = time.perf_counter()
-    for k in range(n):
-        drv = lag(driver.step(k, perceive(s.v)))
-        read_status(car, drv, status, brake_switch_above)
-        cmd = hcu.step(status)
-        apply_commands(car, cmd, drv, act)
-        rec.record(k, car, drv, act)
-        if k < n - 1:
-            plant.advance(s, act, steps)
-        if progress is not None and k % progress_every == 0:
-            progress(k / (n - 1))
+    for k in range(0, n, CHUNK_CYCLES):
+        loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, script, k, min(k + CHUNK_CYCLES, n),
+                        NO_BAND, NO_BAND, log, rows)
+        check_finite(r.state[0], opts.cycle_s)
+        if progress is not None:
+            progress(min(k + CHUNK_CYCLES, n - 1) / max(n - 1, 1))
+    return result_of(cycle, opts, r.state[0], log, rows, time.perf_counter() - started)
+
+
+def summary_row(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions, band) -> dict:
+    """The figures of one sweep point, without the per-cycle log (`sweep.ROW_FIGURES`)."""
+    r = Records.of(cal, opts)
+    n = len(cycle.speed_m_s)
+    arrays = cycle_arrays(cycle)
+    no_log, no_rows = np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, loop.ROW_COLUMNS))
+    started = time.perf_counter()
+    for k in range(0, n, ROW_CHUNK_CYCLES):
+        loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, NO_SCRIPT, k,
+                        min(k + ROW_CHUNK_CYCLES, n), band[0], band[1], no_log, no_rows)
     wall = time.perf_counter() - started
-    if progress is not None:
-        progress(1.0)
-    return rec.result(car, wall)
+    s = r.state[0]
+    check_finite(s, opts.cycle_s)
+    distance_km = float(s["distance_m"]) / 1000.0
+    litres = float(s["fuel_kg"]) / cal.ems.fuel_density_kg_per_L
+    return {"distance_km": distance_km, "fuel_l_per_100km": litres / (distance_km / 100.0) if distance_km > 0 else 0.0,
+            "soc_end": float(s["soc"]), "regen_kJ": float(s["e_regen"]) / 1e3,
+            "speed_rms_kmh": float(np.sqrt(s["error_squares"] / n)), "pedal_switches": int(s["switches"]),
+            "outside_tolerance_s": float(s["outside_cycles"]) * opts.cycle_s,
+            "realtime_factor": cycle.duration_s / wall if wall > 0 else 0.0}
+
+
+class Hcu:
+    """Our HCU for a shell: `step(VehicleStatus) -> HcuCommands` through the status and commands
+    records and `loop.hcu_cycle`, the `hcu_step` that `run_cycles` calls in every offline run."""
+
+    def __init__(self, cal: config.Calibration, opts: RunOptions):
+        self.records = Records.of(cal, opts)
+        self.regen_mode = VARIANTS[opts.variant].effective_regen(opts.regen)
+        self._status_values = operator.attrgetter(*records.STATUS.names)
+        scratch = Records.of(cal, opts)      # compile (or load) hcu_cycle now, not in the first HCU cycle
+        loop.hcu_cycle(scratch.params, scratch.hcu, scratch.status, scratch.commands)
+
+    def step(self, status: VehicleStatus) -> HcuCommands:
+        r = self.records
+        r.status[0] = self._status_values(status)
+        loop.hcu_cycle(r.params, r.hcu, r.status, r.commands)
+        return HcuCommands(*r.commands[0].tolist())
+
+
+def compile_now() -> None:
+    """Compile (or load from the disk cache) the loop's entry points on empty input, so that no run's
+    wall time (its real-time factor) includes it."""
+    if not jit.ENABLED:
+        return
+    cal = config.load_calibration()
+    r = Records.of(cal, RunOptions())
+    arrays = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_))
+    log, rows = np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, loop.ROW_COLUMNS))
+    loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, NO_SCRIPT, 0, 0, NO_BAND, NO_BAND,
+                    log, rows)

@@ -71,7 +71,7 @@ def main() -> int:
     cal = config.load_calibration(None)
     opts = sim.RunOptions()
     soc = cal.hcu.soc
-    strategy = FaultyStrategy(sim.build_hcu(cal, opts), args.fault, 0.5 * (soc.low + soc.high))
+    strategy = FaultyStrategy(sim.Hcu(cal, opts), args.fault, 0.5 * (soc.low + soc.high))
     bus, _ = join_bus(None, None)
     node = FaultyNode(bus, BusContract(None), strategy, opts.cycle_s, time_scale, stop=stop)
     node.fault = args.fault

@@ -73,7 +73,7 @@ class EmbeddedBus:
 
 
 def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
-    from isg_hil.shell.orphans import child_setup
+    from isg_hil.processes import child_setup
 
     """Start the server (port 0: any free port) and wait until it accepts clients."""
     process = subprocess.Popen([sys.executable, "-m", "isg_hil.bus.embedded", "--port", str(port)],

@@ -1,60 +1,61 @@
-"""What every driver model produces each cycle."""
+"""What every driver model shares: the states, the human operator's dead time and pedal lag."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
+from isg_hil.jit import compiled
+
+H1, H21, H22, H3 = 0, 1, 2, 3
 STATES = ("H1", "H2,1", "H2,2", "H3")
 PEDAL_PRESSED = 0.005        # a pedal travel above this is a pressed pedal (0.5 %)
 
 
-@dataclass(slots=True)
-class DriverOutput:
-    alpha: float = 0.0           # accelerator travel 0..1
-    beta: float = 0.0            # brake travel 0..1
-    gear_select: int = 0         # the cycle's gear (0 = neutral)
-    clutch_open: bool = False    # the cycle asks for the clutch disengaged
-    state: int = 3               # index into STATES (H3 = braking, also at standstill)
+@compiled
+def derive_driver(p):
+    """The pedal lag's gain per cycle (first order, discretised exactly), the perception buffer's
+    length and the look-ahead steps n_ad = t_ad / cycle."""
+    lag = p.driver_common_pedal_lag_s
+    p.lag_gain = 1.0 - math.exp(-p.cycle_s / lag) if lag > 0.0 else 1.0
+    p.delay_len = int(round(p.driver_common_reaction_delay_s / p.cycle_s)) + 1
+    p.n_ad = max(1, int(round(p.driver_lookahead_lookahead_time_s / p.cycle_s)))
 
 
-def pedal_state_index(alpha: float, beta: float, zero_plus: float) -> int:
+@compiled
+def pedal_state_index(p, alpha, beta):
     """H-state label from the pedals, for drivers without explicit states."""
     if alpha > PEDAL_PRESSED:
-        return 0
+        return H1
     if beta > PEDAL_PRESSED:
-        return 3
-    return 1 if alpha >= zero_plus else 2
+        return H3
+    return H21 if alpha >= p.driver_common_alpha_zero_plus else H22
 
 
-class PedalLag:
-    """The driver's neuromuscular lag: first order, discretised exactly for the driver cycle."""
-
-    __slots__ = ("gain", "alpha", "beta")
-
-    def __init__(self, lag_s: float, cycle_s: float):
-        import math
-
-        self.gain = 1.0 - math.exp(-cycle_s / lag_s) if lag_s > 0.0 else 1.0
-        self.alpha = 0.0
-        self.beta = 0.0
-
-    def __call__(self, out: "DriverOutput") -> "DriverOutput":
-        self.alpha += self.gain * (out.alpha - self.alpha)
-        self.beta += self.gain * (out.beta - self.beta)
-        out.alpha, out.beta = self.alpha, self.beta
-        return out
+@compiled
+def perceive(p, s, v):
+    """The vehicle speed `reaction_delay_s` late (a pure dead time): a ring of delay_len speeds;
+    the oldest (or, until it is full, the first) is what the driver sees."""
+    s.delayed[s.delay_head] = v
+    s.delay_head = s.delay_head + 1 if s.delay_head + 1 < p.delay_len else 0
+    if s.delay_count < p.delay_len:
+        s.delay_count += 1
+        return s.delayed[0]
+    return s.delayed[s.delay_head]
 
 
-class Perception:
-    """The driver sees the vehicle speed `delay_s` late (a pure dead time)."""
+@compiled
+def pedal_lag(p, s):
+    """The driver's neuromuscular lag: first order on both pedals."""
+    s.lag_alpha += p.lag_gain * (s.alpha - s.lag_alpha)
+    s.lag_beta += p.lag_gain * (s.beta - s.lag_beta)
+    s.alpha, s.beta = s.lag_alpha, s.lag_beta
 
-    __slots__ = ("buffer",)
 
-    def __init__(self, delay_s: float, cycle_s: float):
-        from collections import deque
-
-        self.buffer: deque[float] = deque(maxlen=int(round(delay_s / cycle_s)) + 1)
-
-    def __call__(self, v: float) -> float:
-        self.buffer.append(v)
-        return self.buffer[0]
+@compiled
+def standstill(p, s, v_d, v):
+    """At rest with a target of zero: brake held, integrators reset. True if so."""
+    if v_d <= 0.0 and v < 0.1:
+        s.integral, s.base_state, s.correction = 0.0, H3, 0
+        s.alpha, s.beta, s.driver_state = 0.0, p.driver_common_beta_standstill, H3
+        return True
+    return False

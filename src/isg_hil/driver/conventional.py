@@ -11,37 +11,23 @@ gear change (the cycle's GC segments) the pedals are held and the integrator fro
 
 from __future__ import annotations
 
-from isg_hil import config
-from isg_hil.cycles import DriveCycle
-from isg_hil.driver.base import DriverOutput, pedal_state_index
+from isg_hil.driver.base import pedal_state_index, standstill
+from isg_hil.jit import compiled
 
 
-class ConventionalPiDriver:
-    def __init__(self, cycle: DriveCycle, cal: config.Driver, cycle_s: float):
-        self.cycle = cycle
-        self.kp, self.ki = cal.conventional_pi.kp_per_m_s, cal.conventional_pi.ki_per_m
-        self.common = cal.common
-        self.dt = cycle_s
-        self.integral = 0.0
-        self.out = DriverOutput()
-
-    def step(self, k: int, v: float) -> DriverOutput:
-        c = self.cycle
-        out = self.out
-        out.gear_select, out.clutch_open = int(c.gear[k]), bool(c.clutch_open[k])
-        v_d = c.speed_m_s[k]
-        if v_d <= 0.0 and v < 0.1:
-            self.integral = 0.0
-            out.alpha, out.beta, out.state = 0.0, self.common.beta_standstill, 3
-            return out
-        if c.gear_change[k]:
-            return out
-        error = v_d - v
-        u = self.kp * error + self.ki * self.integral
-        if -1.0 < u < 1.0 or u * error < 0.0:          # anti-windup: integrate while not saturated
-            self.integral += error * self.dt
-        u = self.kp * error + self.ki * self.integral
-        out.alpha = min(u, 1.0) if u > 0.0 else 0.0
-        out.beta = min(-u, 1.0) if u < 0.0 else 0.0
-        out.state = pedal_state_index(out.alpha, out.beta, self.common.alpha_zero_plus)
-        return out
+@compiled
+def pi_step(p, s, v, v_d, gear_change):
+    """One cycle of the conventional PI driver, eq. 18: sets s.alpha, s.beta, s.driver_state."""
+    if standstill(p, s, v_d, v):
+        return
+    if gear_change:
+        return
+    kp, ki = p.driver_conventional_pi_kp_per_m_s, p.driver_conventional_pi_ki_per_m
+    error = v_d - v
+    u = kp * error + ki * s.integral
+    if -1.0 < u < 1.0 or u * error < 0.0:          # anti-windup: integrate while not saturated
+        s.integral += error * p.cycle_s
+    u = kp * error + ki * s.integral
+    s.alpha = min(u, 1.0) if u > 0.0 else 0.0
+    s.beta = min(-u, 1.0) if u < 0.0 else 0.0
+    s.driver_state = pedal_state_index(p, s.alpha, s.beta)

@@ -3,13 +3,15 @@
 A bench scenario (coast-down, a brake application of fixed travel) holds the accelerator and the
 brake at given positions over given windows of simulated time; outside the windows the driver
 model drives the cycle as usual. The gear and clutch selection always come from the cycle.
+The windows become one (alpha, beta) pair per controller cycle, NaN where the driver drives
+(`pedal_script`), which the closed loop applies before the pedal lag (`loop.sense`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from isg_hil.driver.base import DriverOutput, pedal_state_index
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -20,18 +22,13 @@ class PedalWindow:
     beta: float          # brake travel 0..1
 
 
-class ScriptedPedals:
-    """Wraps a driver model; inside a window the pedals are the window's, not the driver's."""
+def pedal_script(windows, cycle_s: float, n: int) -> np.ndarray:
+    """(n, 2) pedals per controller cycle; NaN outside every window; the first window wins."""
+    script = np.full((n, 2), np.nan)
+    t = np.arange(n) * cycle_s
+    for w in reversed(list(windows)):
+        script[(w.from_s <= t) & (t < w.to_s)] = (w.alpha, w.beta)
+    return script
 
-    def __init__(self, driver, windows: list[PedalWindow], cycle_s: float, zero_plus: float = 0.0):
-        self.driver, self.windows, self.cycle_s, self.zero_plus = driver, windows, cycle_s, zero_plus
 
-    def step(self, k: int, v: float) -> DriverOutput:
-        out = self.driver.step(k, v)
-        t = k * self.cycle_s
-        for w in self.windows:
-            if w.from_s <= t < w.to_s:
-                out.alpha, out.beta = w.alpha, w.beta
-                out.state = pedal_state_index(w.alpha, w.beta, self.zero_plus)
-                break
-        return out
+NO_SCRIPT = np.full((0, 2), np.nan)

@@ -7,19 +7,25 @@ the release threshold the pedal is released (alpha = 0-): fuel cut and REG3 phas
 
 from __future__ import annotations
 
-from isg_hil import config
-from isg_hil.maps import RPM, Table2D
+from isg_hil.jit import compiled
+from isg_hil.maps import table, table_inverse
 
 
-class PedalInterpreter:
-    def __init__(self, pedal: config.Pedal):
-        self.phi = Table2D(pedal.map_alpha, [n * RPM for n in pedal.map_speed_rpm], pedal.map_phi)
-        self.released_below = pedal.released_below
-        self.brake_switch_above = pedal.brake_switch_above
+@compiled
+def pedal_map(p, alpha, omega):
+    """Phi(alpha, omega) of figure 5a: the share of the maximum torque the pedal asks for."""
+    return table(p.hcu_pedal_map_alpha_n, p.hcu_pedal_map_alpha, p.hcu_pedal_map_speed_rad_s_n,
+                 p.hcu_pedal_map_speed_rad_s, p.hcu_pedal_map_phi, alpha, omega)
 
-    def released(self, alpha: float) -> bool:
-        return alpha <= self.released_below
 
-    def demand(self, alpha: float, omega: float, isg_capability: float, engine_max: float) -> float:
-        """T_drv_dem (N m at the crank) for pedal travel `alpha` at crank speed `omega`."""
-        return self.phi(alpha, omega) * (isg_capability + engine_max)
+@compiled
+def pedal_travel(p, share, omega):
+    """alpha with Phi(alpha, omega) = share: the pedal map inverted at the speed omega."""
+    return table_inverse(p.hcu_pedal_map_alpha_n, p.hcu_pedal_map_alpha, p.hcu_pedal_map_speed_rad_s_n,
+                         p.hcu_pedal_map_speed_rad_s, p.hcu_pedal_map_phi, share, omega)
+
+
+@compiled
+def released(p, alpha):
+    """The gas pedal counts as released (alpha = 0-)."""
+    return alpha <= p.hcu_pedal_released_below

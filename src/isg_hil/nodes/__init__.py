@@ -1,10 +1,3 @@
-"""Plant-side ECUs: each turns the HCU's latest command and the plant state into actuator
-inputs, and reports its status. They run at their own cycle time (10 ms by default)."""
-
-from isg_hil.nodes.bms import BmsNode
-from isg_hil.nodes.brakes import BrakeNode
-from isg_hil.nodes.ems import EmsNode
-from isg_hil.nodes.mcu import McuNode
-from isg_hil.nodes.tcu import TcuNode
-
-__all__ = ["BmsNode", "BrakeNode", "EmsNode", "McuNode", "TcuNode"]
+"""Plant-side ECUs: each turns the HCU's latest commands and the plant state into actuator
+inputs, and keeps what it reports in the status frames. Functions over the parameter record `p`,
+the plant side's state `s` and the commands record `c` (`records`)."""

@@ -1,32 +1,25 @@
 """BMS: reports SoC, terminal voltage and current, and the charge/discharge power limits, which
 fall to zero at the hard SoC limits; operates the main contactor. The BMS keeps its contactor
 state when HCU commands are lost (opening it under load would be the unsafe choice). An internal
-fault (`internal_fault_open`, set by a bench scenario) opens it whatever the HCU requests."""
+fault (`s.bms_fault_open`, set by a bench scenario) opens it whatever the HCU requests."""
 
 from __future__ import annotations
 
-from isg_hil import config
-from isg_hil.plant.battery import Battery
+from isg_hil.jit import compiled
+from isg_hil.plant.battery import battery_power, terminal
 
 
-class BmsNode:
-    def __init__(self, bms: config.Bms, battery: Battery):
-        self.battery = battery
-        self.soc_min, self.soc_max = bms.soc_hard_min, bms.soc_hard_max
-        self.charge_max, self.discharge_max = bms.charge_power_max_W, bms.discharge_power_max_W
-        self.taper = bms.power_taper_soc
-        self.contactor_closed = True
-        self.internal_fault_open = False
-        self.voltage = battery.v_nominal
-        self.current = 0.0
+@compiled
+def power_limits(p, s):
+    """The (charge W, discharge W) allowed at this SoC, into `s.charge_limit`, `s.discharge_limit`."""
+    taper, soc = p.bms_power_taper_soc, s.soc
+    s.charge_limit = p.bms_charge_power_max_W * min(1.0, max(0.0, (p.bms_soc_hard_max - soc) / taper))
+    s.discharge_limit = p.bms_discharge_power_max_W * min(1.0, max(0.0, (soc - p.bms_soc_hard_min) / taper))
 
-    def power_limits(self, soc: float) -> tuple[float, float]:
-        """(charge W, discharge W) allowed at this SoC."""
-        charge = self.charge_max * min(1.0, max(0.0, (self.soc_max - soc) / self.taper))
-        discharge = self.discharge_max * min(1.0, max(0.0, (soc - self.soc_min) / self.taper))
-        return charge, discharge
 
-    def step(self, contactor_request: bool, soc: float, isg_torque: float, omega: float) -> None:
-        self.contactor_closed = contactor_request and not self.internal_fault_open
-        power = self.battery.power(isg_torque, omega) if self.contactor_closed else 0.0
-        self.voltage, self.current = self.battery.terminal(soc, power)
+@compiled
+def bms_step(p, s, contactor_request, omega):
+    """The contactor, and the terminal voltage and current of this cycle's ISG torque."""
+    s.contactor_closed = contactor_request and not s.bms_fault_open
+    power = battery_power(p, s.isg_torque * omega) if s.contactor_closed else 0.0
+    s.bms_voltage, s.bms_current = terminal(p, s.soc, power)

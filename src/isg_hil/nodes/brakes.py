@@ -9,15 +9,16 @@ B). With REG3 (category A) the friction brake is the plain eq. 4 and the regener
 
 from __future__ import annotations
 
+from isg_hil.jit import compiled
+from isg_hil.options import RegenMode
 
-class BrakeNode:
-    def __init__(self, brake_force_max: float, blended: bool):
-        self.brake_force_max = brake_force_max
-        self.blended = blended
 
-    def force(self, beta: float, regen_torque: float, speed_ratio: float) -> float:
-        """Friction brake force (N) for pedal travel `beta` and the ISG's regenerative torque (<= 0)."""
-        demand = self.brake_force_max * beta
-        if self.blended and regen_torque < 0.0:
-            return max(0.0, demand + regen_torque * speed_ratio)
-        return demand
+@compiled
+def brake_force(p, beta, regen_torque, speed_ratio):
+    """Friction brake force (N): F_brk = F_brk^max beta (eq. 4), less the regenerative force of
+    `regen_torque` (<= 0, at the crank) when REG1/REG2 blend."""
+    demand = p.vehicle_brake_force_max_N * beta
+    blended = p.regen == RegenMode.REG1 or p.regen == RegenMode.REG2
+    if blended and regen_torque < 0.0:
+        return max(0.0, demand + regen_torque * speed_ratio)
+    return demand

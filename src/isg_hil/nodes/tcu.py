@@ -15,50 +15,44 @@ from __future__ import annotations
 
 import math
 
-from isg_hil import config
-from isg_hil.signals import ClutchRequest, ClutchState, HcuCommands
+from isg_hil.jit import compiled
+from isg_hil.signals import ClutchRequest, ClutchState
 
 
-class TcuNode:
-    def __init__(self, tcu: config.Tcu, idle_speed: float, cycle_s: float):
-        c = tcu.clutch
-        self.torque_max = c.torque_max_Nm
-        self.kp, self.ki = c.launch_kp_Nm_per_rad_s, c.launch_ki_Nm_per_rad
-        self.lock_slip = c.lock_slip_rad_s
-        self.open_step = c.open_rate_Nm_s * cycle_s
-        self.idle_speed = idle_speed
-        self.dt = cycle_s
-        self.gears = len(tcu.gear_ratios)
-        self.gear = 0
-        self.clutch_torque = self.torque_max
-        self.state = ClutchState.LOCKED
-        self.slip_integral = 0.0
+@compiled
+def derive_tcu(p):
+    """The clutch torque taken away per controller cycle while opening."""
+    p.clutch_open_step = p.tcu_clutch_open_rate_Nm_s * p.cycle_s
 
-    def launch_torque(self, driver_demand: float, slip: float, omega: float) -> float:
-        """Clutch torque demand of eq. 13 while slipping."""
-        self.slip_integral += abs(slip) * self.dt
-        pi = self.kp * abs(slip) + self.ki * self.slip_integral
-        stall_guard = 2.0 / math.pi * math.atan(omega - self.idle_speed) + 1.0
-        return 0.5 * (max(driver_demand, 0.0) + pi) * stall_guard
 
-    def step(self, cmd: HcuCommands, omega: float, slip: float, stuck: bool) -> tuple[int, float]:
-        """One TCU cycle: returns (engaged gear, clutch torque demand T_c)."""
-        request = min(max(int(cmd.gear_request), 0), self.gears)
-        must_open = cmd.clutch_request == ClutchRequest.OPEN or request != self.gear
-        if must_open:
-            self.clutch_torque = max(0.0, min(self.clutch_torque, self.torque_max) - self.open_step)
-            if self.clutch_torque == 0.0:
-                self.state = ClutchState.OPEN
-                self.gear = request
-                self.slip_integral = 0.0
-        elif self.gear == 0:
-            self.clutch_torque, self.state = 0.0, ClutchState.OPEN
-        elif self.state == ClutchState.LOCKED and abs(slip) < 10.0 * self.lock_slip:
-            # stays clamped; only a real overload slip (10 x the lock threshold) re-enters eq. 13
-            self.clutch_torque = self.torque_max
-        elif stuck or (self.state != ClutchState.OPEN and abs(slip) < self.lock_slip and self.clutch_torque > 0.0):
-            self.state, self.clutch_torque = ClutchState.LOCKED, self.torque_max
-        else:
-            self.state = ClutchState.SLIPPING
-            self.clutch_torque = min(self.launch_torque(cmd.driver_demand_torque, slip, omega), self.torque_max)
-        return self.gear, self.clutch_torque
+@compiled
+def launch_torque(p, s, driver_demand, slip, omega):
+    """Clutch torque demand of eq. 13 while slipping."""
+    s.slip_integral += abs(slip) * p.cycle_s
+    pi = p.tcu_clutch_launch_kp_Nm_per_rad_s * abs(slip) + p.tcu_clutch_launch_ki_Nm_per_rad * s.slip_integral
+    stall_guard = 2.0 / math.pi * math.atan(omega - p.ems_idle_speed_rad_s) + 1.0
+    return 0.5 * (max(driver_demand, 0.0) + pi) * stall_guard
+
+
+@compiled
+def tcu_step(p, s, c, omega):
+    """One TCU cycle: the engaged gear (`s.gear`) and the clutch torque demand T_c (`s.clutch_demand`)."""
+    torque_max, lock_slip, slip = p.tcu_clutch_torque_max_Nm, p.tcu_clutch_lock_slip_rad_s, s.slip
+    request = min(max(c.gear_request, 0), p.gears)
+    must_open = c.clutch_request == ClutchRequest.OPEN or request != s.gear
+    if must_open:
+        s.clutch_demand = max(0.0, min(s.clutch_demand, torque_max) - p.clutch_open_step)
+        if s.clutch_demand == 0.0:
+            s.clutch_state = ClutchState.OPEN
+            s.gear = request
+            s.slip_integral = 0.0
+    elif s.gear == 0:
+        s.clutch_demand, s.clutch_state = 0.0, ClutchState.OPEN
+    elif s.clutch_state == ClutchState.LOCKED and abs(slip) < 10.0 * lock_slip:
+        # stays clamped; only a real overload slip (10 x the lock threshold) re-enters eq. 13
+        s.clutch_demand = torque_max
+    elif s.stuck or (s.clutch_state != ClutchState.OPEN and abs(slip) < lock_slip and s.clutch_demand > 0.0):
+        s.clutch_state, s.clutch_demand = ClutchState.LOCKED, torque_max
+    else:
+        s.clutch_state = ClutchState.SLIPPING
+        s.clutch_demand = min(launch_torque(p, s, c.driver_demand_torque, slip, omega), torque_max)

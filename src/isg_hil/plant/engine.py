@@ -1,4 +1,4 @@
-"""The gasoline engine: full-load torque, friction (the paper's internal loss), fuel rate.
+"""The gasoline engine: full-load torque, friction (the paper's internal loss), fuel, E-line.
 
 Section 2.3, assumption 2: the engine's internal loss is compensated by combustion torque under
 idle speed control, and it is the torque that slows the vehicle when the fuel is cut. So the
@@ -13,65 +13,88 @@ torque of the lowest BSFC.
 
 from __future__ import annotations
 
-import numpy as np
-
-from isg_hil import config
-from isg_hil.maps import RPM, Curve
+from isg_hil.jit import compiled
+from isg_hil.maps import curve
 
 
-class EngineModel:
-    """One engine of `ecus/ems.toml` (`[engine_1300]` or `[engine_1600]`)."""
+@compiled
+def friction(p, omega):
+    """T_f(omega), the internal loss torque (N m, >= 0) at crank speed omega."""
+    return p.engine_friction_c0_Nm + (p.engine_friction_c1_Nm_per_rad_s + p.engine_friction_c2_Nm_per_rad2_s2
+                                      * omega) * omega if omega > 0.0 else 0.0
 
-    def __init__(self, engine: config.Engine, ems: config.Ems):
-        self.displacement_L = engine.displacement_L
-        self.inertia = engine.inertia_kgm2
-        self.full_load = Curve([n * RPM for n in engine.full_load_speed_rpm], engine.full_load_torque_Nm)
-        self.c0 = engine.friction_c0_Nm
-        self.c1 = engine.friction_c1_Nm_per_rad_s
-        self.c2 = engine.friction_c2_Nm_per_rad2_s2
-        self.efficiency = Curve([n * RPM for n in engine.efficiency_speed_rpm], engine.efficiency_indicated)
-        self.knee = engine.enrichment_knee_load
-        self.enrichment_loss = engine.enrichment_efficiency_loss
-        self.lhv = ems.fuel_lhv_J_per_kg
-        self.idle_speed = ems.idle_speed_rad_s
-        speeds = np.linspace(self.full_load.xs[0], self.full_load.xs[-1], 60)
-        self.eline = Curve(speeds, [self._best_bsfc_torque(w) for w in speeds])
 
-    def friction(self, omega: float) -> float:
-        """Internal loss torque T_f (N m, >= 0) at crank speed omega."""
-        return self.c0 + (self.c1 + self.c2 * omega) * omega if omega > 0.0 else 0.0
+@compiled
+def max_torque(p, omega):
+    """T_ice^max(omega), the full-load brake torque."""
+    return curve(p.engine_full_load_speed_rad_s_n, p.engine_full_load_speed_rad_s, p.engine_full_load_torque_Nm,
+                 omega)
 
-    def max_torque(self, omega: float) -> float:
-        """T_ice^max(omega), the full-load brake torque."""
-        return self.full_load(omega)
 
-    def min_torque(self, omega: float) -> float:
-        """T_ice^min(omega) = -T_f: the brake torque in fuel cut (negative)."""
-        return -self.friction(omega)
+@compiled
+def fuel_per_joule(p, omega, brake_torque, engine_max):
+    """kg of fuel per J of combustion work: 1 / (eta_i H_lhv), eta_i lowered above the enrichment
+    knee; `engine_max` is T_ice^max(omega)."""
+    load = brake_torque / engine_max
+    eta = curve(p.engine_efficiency_speed_rad_s_n, p.engine_efficiency_speed_rad_s, p.engine_efficiency_indicated,
+                omega)
+    knee = p.engine_enrichment_knee_load
+    if load > knee:
+        eta *= 1.0 - p.engine_enrichment_efficiency_loss * min(1.0, (load - knee) / (1.0 - knee))
+    return 1.0 / (eta * p.ems_fuel_lhv_J_per_kg)
 
-    def indicated_efficiency(self, omega: float, brake_torque: float) -> float:
-        load = brake_torque / self.full_load(omega)
-        eta = self.efficiency(omega)
-        if load > self.knee:
-            eta *= 1.0 - self.enrichment_loss * min(1.0, (load - self.knee) / (1.0 - self.knee))
-        return eta
 
-    def fuel_per_joule(self, omega: float, brake_torque: float) -> float:
-        """kg of fuel per J of combustion (indicated) work at this operating point."""
-        return 1.0 / (self.indicated_efficiency(omega, brake_torque) * self.lhv)
+@compiled
+def fuel_rate(p, omega, brake_torque):
+    """Fuel mass flow m_f (kg/s) delivering `brake_torque` at `omega`; 0 in fuel cut."""
+    combustion = brake_torque + friction(p, omega)
+    if combustion <= 0.0 or omega <= 0.0:
+        return 0.0
+    return combustion * omega * fuel_per_joule(p, omega, brake_torque, max_torque(p, omega))
 
-    def fuel_rate(self, omega: float, brake_torque: float) -> float:
-        """Fuel mass flow m_f (kg/s) delivering `brake_torque` at `omega`; 0 in fuel cut."""
-        combustion = brake_torque + self.friction(omega)
-        if combustion <= 0.0 or omega <= 0.0:
-            return 0.0
-        return combustion * omega * self.fuel_per_joule(omega, brake_torque)
 
-    def bsfc(self, omega: float, brake_torque: float) -> float:
-        """Brake specific fuel consumption (g/kWh); inf at zero brake power."""
-        power = brake_torque * omega
-        return self.fuel_rate(omega, brake_torque) * 3.6e9 / power if power > 0 else float("inf")
+@compiled
+def bsfc(p, omega, brake_torque):
+    """Brake specific fuel consumption (g/kWh); inf at zero brake power."""
+    power = brake_torque * omega
+    return fuel_rate(p, omega, brake_torque) * 3.6e9 / power if power > 0 else float("inf")
 
-    def _best_bsfc_torque(self, omega: float) -> float:
-        torques = np.linspace(0.2, 1.0, 81) * self.full_load(omega)
-        return float(torques[int(np.argmin([self.bsfc(omega, t) for t in torques]))])
+
+@compiled
+def linspace_point(start, stop, num, i):
+    """The i-th of `num` evenly spaced values from start to stop (as numpy.linspace computes it)."""
+    if i == num - 1:
+        return stop
+    return i * ((stop - start) / (num - 1)) + start
+
+
+@compiled
+def best_bsfc_torque(p, omega):
+    """The brake torque of the lowest BSFC at omega, among 81 loads from 20 % to full load."""
+    full = max_torque(p, omega)
+    best, best_torque = float("inf"), 0.0
+    for i in range(81):
+        torque = linspace_point(0.2, 1.0, 81, i) * full
+        value = bsfc(p, omega, torque)
+        if value < best:
+            best, best_torque = value, torque
+    return best_torque
+
+
+@compiled
+def derive_eline(p):
+    """The E-line of figure 5b at `p.eline_x.size` speeds over the full-load curve's range."""
+    n = p.eline_x.shape[0]
+    lo = p.engine_full_load_speed_rad_s[0]
+    hi = p.engine_full_load_speed_rad_s[p.engine_full_load_speed_rad_s_n - 1]
+    p.eline_n = n
+    for i in range(n):
+        omega = linspace_point(lo, hi, n, i)
+        p.eline_x[i] = omega
+        p.eline_y[i] = best_bsfc_torque(p, omega)
+
+
+@compiled
+def eline(p, omega):
+    """T_el(omega): the E-line of figure 5b, the brake torque of the lowest BSFC."""
+    return curve(p.eline_n, p.eline_x, p.eline_y, omega)

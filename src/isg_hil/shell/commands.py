@@ -11,17 +11,17 @@ from pathlib import Path
 
 import can
 
-from isg_hil.hcu import REGEN_MODES, VARIANTS
-
-from isg_hil import config, metrics, sim
+from isg_hil import config, jit, sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, trace_stats
+from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
 from isg_hil.run_inputs import prepare_run
-from isg_hil.shell.common import BenchError, StopFlag
+from isg_hil.rundir import print_summary, summary_of, write_run
+from isg_hil.shell.common import ShellError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
-from isg_hil.shell.plant import BenchOptions, PlantBench
+from isg_hil.shell.plant import PlantProcess, RealtimeOptions
 from isg_hil.shell.run import HcuProcess, bring_up_bus, hcu_command, join_bus, our_hcu_command
 
 
@@ -54,16 +54,11 @@ def _say(args, text: str) -> None:
     print(f"isg-hil: {text}", file=sys.stderr, flush=True)
 
 
-def _finish(args, bench: PlantBench, result: sim.RunResult, out: Path, extra: dict) -> None:
-    from isg_hil.cli import print_summary, write_run
-
-    if getattr(bench, "dashboard", None) is not None:
-        bench.dashboard.close()          # before the summary is printed below it
-    cal = bench.cal
-    summary = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, args.cycle, args.repeat)
-    summary["segment_s"] = [args.t_from or 0.0, args.t_to if args.t_to is not None else None]
-    summary["completed"] = result.v.size == len(bench.cycle.speed_m_s)
-    summary["bus"] = {**bench.bus_summary(), **extra}
+def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: dict) -> None:
+    if getattr(plant, "dashboard", None) is not None:
+        plant.dashboard.close()          # before the summary is printed below it
+    summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
+                         completed=result.v.size == len(plant.cycle.speed_m_s), bus={**plant.bus_summary(), **extra})
     write_run(out, summary, result.timeseries)
     if args.no_ui:
         print(out)
@@ -82,42 +77,42 @@ def _plant_session(args, stack: ExitStack, port: int):
     is_socketcan = handle.config["interface"] == "socketcan"
     trace = TraceWriter(args.trace or out / "trace.log", channel=str(handle.config["channel"]) if is_socketcan else "can0")
     stack.callback(trace.close)
-    bench = PlantBench(bus, handle.config, contract, cal, cycle, opts,
-                       BenchOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait), trace, stop)
+    plant = PlantProcess(bus, handle.config, contract, cal, cycle, opts,
+                         RealtimeOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait), trace, stop)
     if not args.no_ui and sys.stdout.isatty():
         from isg_hil.shell.dashboard import Dashboard
 
-        bench.dashboard = dashboard = Dashboard()
+        plant.dashboard = dashboard = Dashboard()
         stack.callback(dashboard.close)
-        bench.on_snapshot = dashboard.update
-    return bench, handle, out, stop
+        plant.on_snapshot = dashboard.update
+    return plant, handle, out, stop
 
 
 def cmd_plant(args) -> int:
     """The plant process alone; an HCU joins the same bus by itself."""
     with ExitStack() as stack:
-        bench, handle, out, stop = _plant_session(args, stack, embedded_port())
+        plant, handle, out, stop = _plant_session(args, stack, embedded_port())
         _say(args, f"plant on {describe(handle.config)}, waiting for an HCU (isg-hil hcu)")
-        result = bench.run()
-        _finish(args, bench, result, out, {})
+        result = plant.run()
+        _finish(args, plant, result, out, {})
     return 130 if stop else 0
 
 
 def cmd_run(args) -> int:
     """Plant here, the HCU as a child process, on one bus."""
     with ExitStack() as stack:
-        bench, handle, out, stop = _plant_session(args, stack, 0)
+        plant, handle, out, stop = _plant_session(args, stack, 0)
         command = hcu_command(args.hcu_cmd, our_hcu_command(args.variant, args.regen, args.time_scale,
                                                             args.dbc, args.ecus))
         env = {**handle.environment, "ISG_HIL_TIME_SCALE": repr(args.time_scale)}
         hcu = HcuProcess(command, env, out / "hcu.log")
         stack.callback(hcu.stop)
-        bench.hcu_pid = hcu.pid
-        bench.watch = hcu.died
+        plant.hcu_pid = hcu.pid
+        plant.watch = hcu.died
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
-        result = bench.run()
+        result = plant.run()
         exit_code = hcu.stop()
-        _finish(args, bench, result, out, {"hcu_command": command, "hcu_exit_code": exit_code})
+        _finish(args, plant, result, out, {"hcu_command": command, "hcu_exit_code": exit_code})
     return 130 if stop else 0
 
 
@@ -126,12 +121,12 @@ def cmd_hcu(args) -> int:
     stop = StopFlag().install()          # first: a SIGTERM during start-up still ends cleanly
     cal = config.load_calibration(args.ecus)
     contract = BusContract(args.dbc)
-    opts = sim.RunOptions(regen=args.regen, variant=args.variant)
-    strategy = sim.build_hcu(cal, opts)
+    opts = RunOptions(regen=args.regen, variant=args.variant)
+    strategy = sim.Hcu(cal, opts)
     bus, bus_config = join_bus(args.interface, args.channel)
     node = HcuNode(bus, contract, strategy, opts.cycle_s, args.time_scale, stop=stop)
     print(f"hcu: on {describe(bus_config)}, variant {args.variant}, regen {strategy.regen_mode}, "
-          f"time scale {args.time_scale:g}", file=sys.stderr, flush=True)
+          f"time scale {args.time_scale:g}, {jit.LOOP} model", file=sys.stderr, flush=True)
     code = 0
     try:
         node.run()
@@ -172,7 +167,7 @@ def cmd_trace(args) -> int:
         diffs = compare(contract, a, b, scale, args.skip, args.slack, dict(args.tol), args.allow,
                         messages=contract.commands + contract.status)
         if not any(d.compared for d in diffs):
-            raise BenchError(f"{args.first} and {args.second} have no DBC message in common to compare")
+            raise ShellError(f"{args.first} and {args.second} have no DBC message in common to compare")
         return 1 if _print_diffs(f"{args.first} vs {args.second}", diffs, args.json) else 0
     if command == "plot":
         from isg_hil.plot import plot_trace_signals
@@ -237,7 +232,7 @@ def cmd_replay(args) -> int:
     known = {b.signal for c in contract.commands for b in c.bindings}
     unknown = sorted(set(dict(args.tol)) - known)
     if unknown:
-        raise BenchError(f"--tol: {unknown[0]} is not a command signal of {contract.path}")
+        raise ShellError(f"--tol: {unknown[0]} is not a command signal of {contract.path}")
     out = args.out or args.trace.parent
     scale = args.time_scale or _recorded_time_scale(args.trace)
     longest_cycle = max(c.cycle_s for c in contract.status)
@@ -257,7 +252,7 @@ def cmd_replay(args) -> int:
         replayed = replay(bus, status, stop, hcu.died)
     diffs = compare(contract, recorded, replayed, scale, args.skip, args.slack, dict(args.tol), args.allow)
     if not any(d.compared for d in diffs):
-        raise BenchError("the HCU sent no command frames during the replay (see replay-hcu.log)")
+        raise ShellError("the HCU sent no command frames during the replay (see replay-hcu.log)")
     failed = _print_diffs(f"replay of {args.trace}", diffs, args.json)
     return 130 if stop else (1 if failed else 0)
 

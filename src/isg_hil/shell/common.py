@@ -10,8 +10,8 @@ import can
 import numpy as np
 
 
-class BenchError(RuntimeError):
-    """A bench that cannot run as asked (one-line message)."""
+class ShellError(RuntimeError):
+    """A run on the bus that cannot go as asked (one-line message)."""
 
 
 class StopFlag:

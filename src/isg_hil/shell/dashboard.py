@@ -27,7 +27,7 @@ def _bar(value: float, low: float, high: float, width: int = 16) -> str:
 
 
 def render(s: dict):
-    """The dashboard for one snapshot (see `PlantBench.snapshot` for the keys)."""
+    """The dashboard for one snapshot (see `PlantProcess.snapshot` for the keys)."""
     v, target, lo, hi = s["v_kmh"], s["v_target_kmh"], s["band_low_kmh"], s["band_high_kmh"]
     inside = lo <= v <= hi
     drive = Table.grid(padding=(0, 2))

@@ -2,8 +2,9 @@
 
 Every HCU cycle (10 ms of simulated time, 10 ms / K of wall time): drain the bus, check each
 status frame (CRC, alive counter) and decode the fresh ones into `VehicleStatus`; supervise each
-status message (3 cycles without a fresh frame: timed out); run the strategy; encode the four
-command messages with their counters and CRCs and send them.
+status message (3 cycles without a fresh frame: timed out); run the strategy (`sim.Hcu`: the
+compiled `hcu_step` a sweep runs, on the status record); encode the four command messages with
+their counters and CRCs and send them.
 
 It sends nothing until it has seen every status message once (a real HCU waits for its peers
 before it commands them). A frame with a signal outside its DBC range counts as a corrupt one.
@@ -22,21 +23,21 @@ import can
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
-from isg_hil.hcu import HcuStrategy
+from isg_hil.sim import Hcu
 from isg_hil.realtime import DeadlineClock
 from isg_hil.realtime.loop import try_realtime_priority
-from isg_hil.shell.common import BenchError, StopFlag, frame
+from isg_hil.shell.common import ShellError, StopFlag, frame
 from isg_hil.signals import IsgMode
 
 ISG_NEEDS = ("EMS", "MCU", "BMS")     # senders without whose status the ISG is switched off
 
 
-class BusLost(BenchError):
+class BusLost(ShellError):
     """The bus closed under the HCU (e.g. the plant that owned the embedded bus has finished)."""
 
 
 class HcuNode:
-    def __init__(self, bus: can.BusABC, contract: BusContract, strategy: HcuStrategy, cycle_s: float,
+    def __init__(self, bus: can.BusABC, contract: BusContract, strategy: Hcu, cycle_s: float,
                  time_scale: float = 1.0, timeout_cycles: int = 3, stop: StopFlag | None = None):
         self.bus, self.contract, self.strategy = bus, contract, strategy
         self.cycle_s, self.time_scale = cycle_s, time_scale

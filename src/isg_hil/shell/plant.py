@@ -8,79 +8,82 @@ each HCU frame (CRC, alive counter); every controller cycle it
    an ECU whose command message is timed out, substitutes the DBC start values (the safe state:
    no ISG torque, engine torque request dropped to idle control, clutch opened; the BMS holds its
    contactor state, see the DBC comments);
-2. runs the driver on the drive cycle and fills the status frames' fields (`sim.read_status`);
-3. lets the plant-side ECUs turn the latest commands into actuator inputs (`sim.apply_commands`);
+2. runs the plant side of the closed loop (`loop.plant_side_cycle`: the driver, the status the
+   frames carry, the ECUs applying the latest commands), the same compiled code the offline loop runs;
 
 and every plant step it sends the status messages due in that step (each message has its own
-offset in the cycle, at its DBC cycle time, with its counter and CRC) and integrates the plant. The pure core is the one the offline loop uses; only the HCU is
-on the other side of the bus.
+offset in the cycle, at its DBC cycle time, with its counter and CRC) and integrates the plant
+(`loop.plant_steps`). This shell owns frames, supervision and the clock; none of the physics.
 """
 
 from __future__ import annotations
 
 import gc
+import operator
 import sys
 import time
 from dataclasses import dataclass
 
 import can
+import numpy as np
 
-from isg_hil import config, sim
+from isg_hil import config, loop, sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.bus.trace import TraceWriter
 from isg_hil.cycles import DriveCycle
-from isg_hil.driver.base import DriverOutput, PedalLag, Perception
-from isg_hil.plant import Actuators
+from isg_hil.driver.scripted import NO_SCRIPT
+from isg_hil.options import RunOptions
 from isg_hil.realtime import DeadlineClock
 from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
-from isg_hil.shell.common import BenchError, MessageBook, StopFlag, frame
-from isg_hil.signals import VehicleStatus
+from isg_hil.records import as_dataclass
+from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame
+from isg_hil.signals import HcuCommands, VehicleStatus
 
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (README, "The bus")
 
 
 @dataclass
-class BenchOptions:
+class RealtimeOptions:
     time_scale: float = 1.0
     hcu_wait_s: float = 30.0          # wall seconds to wait for the HCU's first valid frames
     timeout_cycles: int = 3           # command supervision: cycles without a fresh frame
     spin_s: float = 200e-6            # the clock spins this long before each deadline
 
 
-class PlantBench:
+class PlantProcess:
     def __init__(self, bus: can.BusABC, bus_config: dict, contract: BusContract, cal: config.Calibration,
-                 cycle: DriveCycle, opts: sim.RunOptions, bench: BenchOptions,
-                 trace: TraceWriter | None = None, stop: StopFlag | None = None):
+                 cycle: DriveCycle, opts: RunOptions, realtime: RealtimeOptions,
+                 trace: TraceWriter | None = None, stop: StopFlag | None = None, script: np.ndarray = NO_SCRIPT):
         sim.check_cycle_sampling(cycle, opts)
         self.bus, self.bus_config, self.contract, self.cal = bus, bus_config, contract, cal
-        self.cycle, self.opts, self.bench = cycle, opts, bench
+        self.cycle, self.opts, self.realtime = cycle, opts, realtime
         self.trace = trace
         self.stop = stop if stop is not None else StopFlag()
-        self.car = sim.build_car(cal, opts)
-        self.driver = sim.build_driver(opts.driver, cycle, cal, self.car.knowledge, opts.cycle_s)
-        self.brake_switch_above = cal.hcu.pedal.brake_switch_above
-        self.status = VehicleStatus()
-        self.act = Actuators()
+        self.records = sim.Records.of(cal, opts)
+        self.script = script                           # scripted pedals per cycle (`driver.scripted`)
+        self.status = VehicleStatus()                  # what the status frames carry this cycle
+        self._command_values = operator.attrgetter(*self.records.commands.dtype.names)
         self.cmd_safe = contract.command_defaults()
         self.cmd_rx = contract.command_defaults()      # the latest valid value of each command
         self.cmd = contract.command_defaults()         # what the ECUs apply this cycle
         self.commands = contract.commands
         self.command_by_id = {c.frame_id: c for c in contract.commands}
-        self.supervisors = [MessageSupervisor(c, bench.timeout_cycles) for c in contract.commands]
+        self.supervisors = [MessageSupervisor(c, realtime.timeout_cycles) for c in contract.commands]
         self.supervisor_by_id = {c.frame_id: s for c, s in zip(contract.commands, self.supervisors)}
         self.status_codecs = contract.status
         self.status_every = []
         for codec in self.status_codecs:
             ratio = codec.cycle_s / opts.cycle_s
             if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
-                raise BenchError(f"{codec.name}: cycle time {codec.cycle_s * 1000:g} ms is not a multiple "
+                raise ShellError(f"{codec.name}: cycle time {codec.cycle_s * 1000:g} ms is not a multiple "
                                  f"of the ECU cycle {opts.cycle_s * 1000:g} ms")
             self.status_every.append(int(round(ratio)))
         # each message has its own offset inside the cycle, as on a real bus, so the frames of one
         # cycle do not all leave in the same plant step
-        steps = self.car.steps_per_cycle
+        steps = int(self.records.params[0]["steps"])
+        self.steps_per_cycle = steps
         self.status_offset = [i % steps for i in range(len(self.status_codecs))]
         self.counters = [0] * len(self.status_codecs)
         self.book = MessageBook([c.name for c in contract.commands + contract.status])
@@ -96,6 +99,23 @@ class PlantBench:
         self.on_cycle = None                           # (t) -> None, once per controller cycle (bench control)
         self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
+        self._compile(cal)
+
+    def _compile(self, cal) -> None:
+        """Compile (or load from numba's cache) the plant side's entry points on scratch records, so
+        that no real-time step pays for it."""
+        r = sim.Records.of(cal, self.opts)
+        arrays = sim.cycle_arrays(self.cycle.truncated(2))
+        log, rows = sim.log_arrays(2, self.opts)
+        loop.report_status(r.params, r.state, r.status)
+        loop.plant_side_cycle(r.params, r.state, r.status, r.commands, 0, *arrays, self.script[:2],
+                              sim.NO_BAND, sim.NO_BAND, log, rows)
+        loop.plant_steps(r.params, r.state, 1)
+
+    @property
+    def state(self):
+        """The plant side's state record (`records.STATE`)."""
+        return self.records.state[0]
 
     # --- frames --------------------------------------------------------------------------------
     def receive(self) -> None:
@@ -137,7 +157,7 @@ class PlantBench:
         try:
             self.bus.send(msg)
         except can.CanError as exc:
-            raise BenchError(f"cannot send 0x{msg.arbitration_id:03X} on {self.bus.channel_info}: {exc}") from None
+            raise ShellError(f"cannot send 0x{msg.arbitration_id:03X} on {self.bus.channel_info}: {exc}") from None
         if self.trace is not None:
             self.trace.write(msg)
 
@@ -155,10 +175,10 @@ class PlantBench:
     # --- the run -------------------------------------------------------------------------------
     def wait_for_hcu(self) -> None:
         """Send status frames with the plant held until every HCU command message is valid."""
-        clock = DeadlineClock(self.opts.cycle_s / self.bench.time_scale, self.bench.spin_s)
+        clock = DeadlineClock(self.opts.cycle_s / self.realtime.time_scale, self.realtime.spin_s)
         clock.start()
-        deadline = time.monotonic() + self.bench.hcu_wait_s
-        idle_driver = DriverOutput()
+        deadline = time.monotonic() + self.realtime.hcu_wait_s
+        r = self.records
         k = 0
         while not self.stop:
             clock.wait_next()
@@ -167,31 +187,30 @@ class PlantBench:
                 self.on_cycle(self.t)
             if self.supervise_commands():
                 return
-            sim.read_status(self.car, idle_driver, self.status, self.brake_switch_above)
+            loop.report_status(r.params, r.state, r.status)
+            self.status = as_dataclass(r.status[0], VehicleStatus)
             self.send_status(k)
             if self.trace is not None:
                 self.trace.maybe_flush()
             k += 1
             reason = self.watch() if self.watch is not None else None
             if reason:
-                raise BenchError(reason)
+                raise ShellError(reason)
             if time.monotonic() > deadline:
                 missing = [c.name for c, s in zip(self.commands, self.supervisors) if s.timed_out]
-                raise BenchError(f"no valid HCU frames on {self.bus.channel_info} after "
-                                 f"{self.bench.hcu_wait_s:g} s (missing: {', '.join(missing)}); is an HCU running?")
+                raise ShellError(f"no valid HCU frames on {self.bus.channel_info} after "
+                                 f"{self.realtime.hcu_wait_s:g} s (missing: {', '.join(missing)}); is an HCU running?")
 
     def run(self) -> sim.RunResult:
-        opts, car, cal = self.opts, self.car, self.cal
-        s, plant, act = car.state, car.plant, self.act
-        steps, dt = car.steps_per_cycle, opts.dt
-        rec = sim.Recorder(self.cycle, opts)
-        lag = PedalLag(cal.driver.common.pedal_lag_s, opts.cycle_s)
-        perceive = Perception(cal.driver.common.reaction_delay_s, opts.cycle_s)
+        opts, r = self.opts, self.records
+        steps = self.steps_per_cycle
         n = len(self.cycle.speed_m_s)
-        self.clock = clock = DeadlineClock(dt / self.bench.time_scale, self.bench.spin_s, capacity=n * steps)
+        speed, gears, clutch_open, gear_change = sim.cycle_arrays(self.cycle)
+        log, rows = sim.log_arrays(n, opts)
+        self.clock = clock = DeadlineClock(opts.dt / self.realtime.time_scale, self.realtime.spin_s, capacity=n * steps)
         clock.features = try_realtime_priority()
-        if self.bench.time_scale > SCALE_HELD_WITHOUT_FIFO and not sched_fifo_in_effect(clock.features):
-            print(f"isg-hil: warning: time scale {self.bench.time_scale:g} without SCHED_FIFO "
+        if self.realtime.time_scale > SCALE_HELD_WITHOUT_FIFO and not sched_fifo_in_effect(clock.features):
+            print(f"isg-hil: warning: time scale {self.realtime.time_scale:g} without SCHED_FIFO "
                   f"(in effect: {', '.join(clock.features)}): on two cores expect HCU timeouts "
                   f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
         self.wait_for_hcu()
@@ -199,14 +218,15 @@ class PlantBench:
         started = time.perf_counter()
         clock.start()
         self.started_wall = time.time()
-        injector, wall_dt = self.injector, dt / self.bench.time_scale
-        snapshot_every = max(1, int(round(0.2 * self.bench.time_scale / opts.cycle_s)))
+        injector, wall_dt = self.injector, opts.dt / self.realtime.time_scale
+        snapshot_every = max(1, int(round(0.2 * self.realtime.time_scale / opts.cycle_s)))
+        s = r.state[0]
         for k in range(n):
             if self.stop:
                 break
             for j in range(steps):
                 clock.wait_next()
-                self.t = (k * steps + j) * dt
+                self.t = (k * steps + j) * opts.dt
                 self.receive()
                 if j == 0:
                     if self.on_cycle is not None:
@@ -215,14 +235,14 @@ class PlantBench:
                     if self.in_safe_state:
                         self.safe_state_s += opts.cycle_s
                     if injector is not None:
-                        car.bms.internal_fault_open = injector.contactor_open > 0
-                    drv = lag(self.driver.step(k, perceive(s.v)))
-                    sim.read_status(car, drv, self.status, self.brake_switch_above)
-                    sim.apply_commands(car, self.cmd, drv, act)
-                    rec.record(k, car, drv, act)
+                        s["bms_fault_open"] = injector.contactor_open > 0
+                    r.commands[0] = self._command_values(self.cmd)
+                    loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
+                                          gear_change, self.script, sim.NO_BAND, sim.NO_BAND, log, rows)
+                    self.status = as_dataclass(r.status[0], VehicleStatus)
                     self.cycles_done = k + 1
                     if self.on_snapshot is not None and k % snapshot_every == 0:
-                        self.on_snapshot(self.snapshot(k, drv, act))
+                        self.on_snapshot(self.snapshot(k))
                     if self.trace is not None:
                         self.trace.maybe_flush()
                 self.send_status(k, j)
@@ -230,21 +250,20 @@ class PlantBench:
                     for msg in injector.extra_frames(self.t, wall_dt, time.time()):
                         self._send(msg)
                 if k < n - 1:
-                    plant.advance(s, act, 1)
-        return rec.result(car, time.perf_counter() - started)
+                    loop.plant_steps(r.params, r.state, 1)
+        return sim.result_of(self.cycle, opts, s, log, rows, time.perf_counter() - started)
 
-    def snapshot(self, k: int, drv, act) -> dict:
+    def snapshot(self, k: int) -> dict:
         """Plain numbers for the live dashboard (cheap: called every 0.2 s of wall time)."""
-        import numpy as np
-
         from isg_hil.bus.selection import describe
         from isg_hil.driver.base import STATES
         from isg_hil.metrics import tolerance_band
         from isg_hil.signals import ClutchState, EngineState
+        from isg_hil.units import RPM
 
         if not hasattr(self, "_band"):
             self._band = tolerance_band(self.cycle.speed_m_s * 3.6, self.opts.cycle_s)
-        car, st = self.car, self.car.state
+        st = self.state
         clock = self.clock
         recent = clock._lateness[max(0, clock._count - int(1.0 / clock.period)):clock._count] * 1e6
         messages = {}
@@ -258,14 +277,15 @@ class PlantBench:
                                     "timeouts": sup.timeouts if sup else 0}
         return {
             "cycle": self.cycle.name, "t": k * self.opts.cycle_s, "t_end": self.cycle.duration_s,
-            "time_scale": self.bench.time_scale, "bus": describe(self.bus_config), "hcu_pid": self.hcu_pid,
-            "v_kmh": st.v * 3.6, "v_target_kmh": float(self.cycle.speed_m_s[k] * 3.6),
+            "time_scale": self.realtime.time_scale, "bus": describe(self.bus_config), "hcu_pid": self.hcu_pid,
+            "v_kmh": float(st["v"]) * 3.6, "v_target_kmh": float(self.cycle.speed_m_s[k] * 3.6),
             "band_low_kmh": float(self._band[0][k]), "band_high_kmh": float(self._band[1][k]),
-            "alpha": drv.alpha, "beta": drv.beta, "driver_state": STATES[drv.state], "gear": act.gear,
-            "clutch": ClutchState(car.tcu.state).name, "engine_rpm": st.omega * 30 / np.pi,
-            "engine_Nm": car.ems.brake_torque, "engine_state": EngineState(car.ems.state).name,
-            "isg_rpm": st.omega * 30 / np.pi, "isg_Nm": act.isg_torque, "soc": st.soc,
-            "fuel_g": st.fuel_kg * 1000.0, "distance_km": st.distance_m / 1000.0, "messages": messages,
+            "alpha": float(st["alpha"]), "beta": float(st["beta"]), "driver_state": STATES[st["driver_state"]],
+            "gear": int(st["act_gear"]), "clutch": ClutchState(st["clutch_state"]).name,
+            "engine_rpm": float(st["omega"]) / RPM, "engine_Nm": float(st["brake_torque"]),
+            "engine_state": EngineState(st["engine_state"]).name, "isg_rpm": float(st["omega"]) / RPM,
+            "isg_Nm": float(st["act_isg_torque"]), "soc": float(st["soc"]),
+            "fuel_g": float(st["fuel_kg"]) * 1000.0, "distance_km": float(st["distance_m"]) / 1000.0, "messages": messages,
             "jitter_us_p99": float(np.percentile(recent, 99)) if recent.size else 0.0,
             "jitter_us_max": float(clock._lateness[:clock._count].max() * 1e6) if clock._count else 0.0,
             "deadline_misses": clock.misses, "safe_state_s": self.safe_state_s, "in_safe_state": self.in_safe_state,
@@ -283,7 +303,7 @@ class PlantBench:
         sup = self.supervisors
         return {
             "interface": self.bus_config.get("interface"), "channel": self.bus_config.get("channel"),
-            "time_scale": self.bench.time_scale, "hcu_pid": self.hcu_pid,
+            "time_scale": self.realtime.time_scale, "hcu_pid": self.hcu_pid,
             "messages": self.book.summary(),
             "e2e_errors": sum(x.e2e_errors for x in sup),
             "e2e": {x.codec.name: {"crc": x.crc_errors, "counter": x.counter_errors, "length": x.length_errors,

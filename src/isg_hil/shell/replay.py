@@ -19,7 +19,7 @@ import can
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.compare import SignalDiff, compare  # noqa: F401  (the comparison replay reports)
 from isg_hil.bus.trace import TraceError, read_trace
-from isg_hil.shell.common import BenchError, StopFlag
+from isg_hil.shell.common import ShellError, StopFlag
 
 
 def load_frames(path, contract: BusContract, warn=None):
@@ -85,5 +85,5 @@ def replay(bus: can.BusABC, status_frames, stop: StopFlag, watch=lambda: None):
         bus.send(can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False))
         reason = watch()
         if reason:
-            raise BenchError(reason)
+            raise ShellError(reason)
     return received

@@ -18,8 +18,8 @@ from pathlib import Path
 
 from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
 from isg_hil.bus.selection import needs_embedded_server, open_bus, select_bus
-from isg_hil.shell.common import BenchError
-from isg_hil.shell.orphans import child_setup
+from isg_hil.shell.common import ShellError
+from isg_hil.processes import child_setup
 
 
 @dataclass
@@ -36,7 +36,7 @@ def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, p
             embedded = stack.enter_context(start_embedded_bus(port))
         except EmbeddedBusError as exc:
             hint = " (is another plant running? pass --interface/--channel)" if port else ""
-            raise BenchError(f"{exc}{hint}") from None
+            raise ShellError(f"{exc}{hint}") from None
         return BusHandle(embedded.config, embedded.environment())
     env = {"CAN_INTERFACE": config["interface"]}
     if config.get("channel") is not None:
@@ -53,7 +53,7 @@ def join_bus(interface: str | None, channel: str | None):
         try:
             return open_bus(config), config
         except Exception:
-            raise BenchError(f"no embedded bus on 127.0.0.1:{port} and no vcan0: start `isg-hil plant` "
+            raise ShellError(f"no embedded bus on 127.0.0.1:{port} and no vcan0: start `isg-hil plant` "
                              "first, or pass --interface/--channel") from None
     return open_bus(config), config
 
@@ -72,7 +72,7 @@ class HcuProcess:
                                             preexec_fn=child_setup())
         except OSError as exc:
             self.log.close()
-            raise BenchError(f"cannot start the HCU ({shlex.join(command)}): {exc.strerror}") from None
+            raise ShellError(f"cannot start the HCU ({shlex.join(command)}): {exc.strerror}") from None
 
     @property
     def pid(self) -> int:
@@ -116,7 +116,7 @@ def hcu_command(hcu_cmd: str | None, default: list[str]) -> list[str]:
     try:
         command = shlex.split(hcu_cmd)
     except ValueError as exc:
-        raise BenchError(f"--hcu-cmd: {exc}") from None
+        raise ShellError(f"--hcu-cmd: {exc}") from None
     if not command:
-        raise BenchError("--hcu-cmd is empty")
+        raise ShellError("--hcu-cmd is empty")
     return command

@@ -85,14 +85,15 @@ class _Control:
 
 def _bench_main(conn, params: BenchParams) -> None:
     """Entry point of the bench process."""
-    from isg_hil import config, metrics, sim
+    from isg_hil import config
     from isg_hil.bus.codec import BusContract
     from isg_hil.bus.selection import open_bus
     from isg_hil.bus.trace import TraceWriter
-    from isg_hil.cli import write_run
-    from isg_hil.driver.scripted import ScriptedPedals
+    from isg_hil.driver.scripted import pedal_script
+    from isg_hil.options import RunOptions
+    from isg_hil.rundir import summary_of, write_run
     from isg_hil.shell.common import StopFlag
-    from isg_hil.shell.plant import BenchOptions, PlantBench
+    from isg_hil.shell.plant import PlantProcess, RealtimeOptions
     from isg_hil.testing.faults import FaultInjector
 
     bus = trace = None
@@ -101,28 +102,24 @@ def _bench_main(conn, params: BenchParams) -> None:
         contract = BusContract(params.dbc)
         cal = config.load_calibration(params.ecus)
         scenario = params.scenario
-        opts = sim.RunOptions(driver=scenario.driver, regen=params.regen, variant=params.variant,
-                              soc_initial=scenario.soc)
+        opts = RunOptions(driver=scenario.driver, regen=params.regen, variant=params.variant,
+                          soc_initial=scenario.soc)
         cycle = scenario.cycle(opts.cycle_s)
         params.out.mkdir(parents=True, exist_ok=True)
         bus = open_bus(params.bus_config)
         is_socketcan = params.bus_config["interface"] == "socketcan"
         trace = TraceWriter(params.out / "trace.log", channel=str(params.bus_config["channel"]) if is_socketcan else "can0")
-        bench = PlantBench(bus, params.bus_config, contract, cal, cycle, opts,
-                           BenchOptions(time_scale=params.time_scale, hcu_wait_s=params.hcu_wait_s), trace, stop)
-        if scenario.pedals:
-            bench.driver = ScriptedPedals(bench.driver, list(scenario.pedals), opts.cycle_s,
-                                          cal.driver.common.alpha_zero_plus)
+        bench = PlantProcess(bus, params.bus_config, contract, cal, cycle, opts,
+                             RealtimeOptions(time_scale=params.time_scale, hcu_wait_s=params.hcu_wait_s), trace, stop,
+                             pedal_script(scenario.pedals, opts.cycle_s, len(cycle.speed_m_s)))
         injector = FaultInjector(contract, params.time_scale)
         bench.injector = injector
         control = _Control(conn, bench, injector, scenario)
         bench.on_cycle = control.poll
         result = bench.run()
-        summary = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, scenario.name, 1)
-        summary["scenario"] = scenario.name
-        summary["completed"] = result.v.size == len(cycle.speed_m_s)
-        summary["bus"] = bench.bus_summary()
-        summary["faults"] = injector.report()
+        summary = summary_of(result, cal, scenario.name, 1, scenario=scenario.name,
+                             completed=result.v.size == len(cycle.speed_m_s), bus=bench.bus_summary(),
+                             faults=injector.report())
         write_run(params.out, summary, result.timeseries)
         conn.send(("done", summary))
     except Exception as exc:  # everything goes back to the test as one line; the trace is closed below

@@ -92,7 +92,7 @@ def hil(pytestconfig):
     from isg_hil.bus.codec import BusContract, ContractError
     from isg_hil.bus.embedded import embedded_port
     from isg_hil.bus.selection import BusSelectionError, describe
-    from isg_hil.shell.common import BenchError
+    from isg_hil.shell.common import ShellError
     from isg_hil.shell.run import bring_up_bus
     from isg_hil.testing.scenarios import ScenarioError, load_scenarios
 
@@ -105,7 +105,7 @@ def hil(pytestconfig):
         scenarios = load_scenarios(opt("scenarios") or _harness_file(pytestconfig, "scenarios.toml"))
         # an external HCU joins the embedded bus on its well-known port; ours get a free one
         handle = bring_up_bus(stack, opt("interface"), opt("channel"), embedded_port() if opt("hcu_external") else 0)
-    except (ContractError, ScenarioError, BusSelectionError, BenchError) as exc:
+    except (ContractError, ScenarioError, BusSelectionError, ShellError) as exc:
         stack.close()
         pytest.exit(f"isg-hil harness: {exc}", returncode=4)
     session = HilSession(pytestconfig, handle.config, handle.environment, describe(handle.config), contract,

@@ -1,9 +1,9 @@
-"""`isg-hil bench`: measured figures, each next to a baseline measured in the same run.
+"""`isg-hil benchmark`: measured figures, each next to a baseline measured in the same run.
 
 | key | what | baseline |
 |---|---|---|
-| offline_realtime_factor | simulated s per wall s, whole NEDC closed loop, dt = 1 ms, one core, the compiled loop (`isg_hil.kernel`) | the straightforward Python loop with the plain Python integrator (`RunOptions(compiled_loop=False, compiled_plant=False)`, `simulate --plain-plant`); also shown: the Python loop with the compiled integrator (`--python-loop`) |
-| batch_vehicle_seconds_per_s, batch_n | `isg_hil.sweep` of N = 1000 initial-SoC variants, controllers and plant at 10 ms, one core, compiled loop | the same sweep on the Python loop (`compiled=False`), 4 variants |
+| offline_realtime_factor | simulated s per wall s, whole NEDC closed loop, dt = 1 ms, one core, the model compiled by numba | the same code as plain Python: a child process with numba's `NUMBA_DISABLE_JIT=1` (`simulate --python`) |
+| sweep_vehicle_seconds_per_s, sweep_n | `isg_hil.sweep` of N = 1000 initial-SoC points, controllers and plant at 10 ms, one core, compiled | the same sweep as plain Python (a child process with `NUMBA_DISABLE_JIT=1`), 4 points |
 | rt_jitter_us_p99, rt_deadline_misses | lateness of a 1 ms DeadlineClock loop (sleep then spin) | rt_naive_jitter_us_p99: `time.sleep(dt)` |
 | bus_frames_per_s | encode+send and receive+decode through the embedded bus | raw send+receive without the codec |
 | hcu_roundtrip_us_p50/p99 | a status frame out -> our HCU's next command frame back, embedded bus, 1x | - (it includes the phase of the HCU's own 10 ms cycle; bus_latency_us_* is the one-way frame latency) |
@@ -25,40 +25,61 @@ def _percentiles(values_s, scale=1e6):
     return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max())
 
 
+_OFFLINE = """
+import json, sys
+from isg_hil import config, jit, sim
+from isg_hil.cycles import load_cycle
+cal = config.load_calibration()
+sim.run(load_cycle("nedc", 0.01, 1, 0.0, 2.0), cal, sim.RunOptions())      # compile (or load) first
+cycle = load_cycle("nedc", 0.01, 1, None, None)
+best = max(cycle.duration_s / sim.run(cycle, cal, sim.RunOptions()).wall_s for _ in range(int(sys.argv[1])))
+print(json.dumps({"loop": jit.LOOP, "factor": best}))
+"""
+
+_SWEEP = """
+import json, sys, time
+import numpy as np
+from isg_hil import jit
+from isg_hil.sweeps import sweep
+n, t_to = int(sys.argv[1]), float(sys.argv[2])
+points = [{"soc": float(x), "dt": 0.01} for x in np.linspace(0.45, 0.65, n)]
+sweep(points[:2], "nedc", 1, 0.0, t_to)                                    # compile (or load) first
+started = time.perf_counter()
+sweep(points, "nedc", 1, 0.0, t_to)
+print(json.dumps({"loop": jit.LOOP, "rate": n * t_to / (time.perf_counter() - started)}))
+"""
+
+
+def _measure(script: str, python: bool, *args) -> dict:
+    """Run `script` in a child process, the model compiled or (`python`) as plain Python."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if python else "0"}
+    done = subprocess.run([sys.executable, "-c", script, *map(str, args)], env=env, capture_output=True, text=True,
+                          check=True)
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    if figures["loop"] != ("python" if python else "compiled"):
+        raise RuntimeError(f"the benchmark meant to run the {'python' if python else 'compiled'} model ran "
+                           f"the {figures['loop']} one")
+    return figures
+
+
 def bench_offline(repeats: int) -> dict:
-    from isg_hil import config, kernel, sim
-    from isg_hil.cycles import load_cycle
-
-    cal = config.load_calibration()
-    sim.run(load_cycle("nedc", 0.01, 1, 0.0, 2.0), cal, sim.RunOptions())     # compile (or load) the kernels first
-    cycle = load_cycle("nedc", 0.01, 1, None, None)
-    best = lambda opts, n: max(cycle.duration_s / sim.run(cycle, cal, opts).wall_s for _ in range(n))
-    return {"offline_realtime_factor": best(sim.RunOptions(), 5),
-            "offline_baseline_realtime_factor": best(sim.RunOptions(compiled_loop=False, compiled_plant=False),
-                                                     repeats),
-            "offline_python_loop_compiled_plant_realtime_factor": best(sim.RunOptions(compiled_loop=False), repeats),
-            "offline_note": (f"whole NEDC, dt = 1 ms, best of 5 (baselines of {repeats}): "
-                             + ("the compiled closed loop (isg_hil.kernel)" if kernel.available() else
-                                "numba missing or ISG_HIL_FAST=0: the Python loop")
-                             + " vs the plain Python loop and integrator")}
+    ours = _measure(_OFFLINE, False, 5)["factor"]
+    baseline = _measure(_OFFLINE, True, repeats)["factor"]
+    return {"offline_realtime_factor": ours, "offline_baseline_realtime_factor": baseline,
+            "offline_note": (f"whole NEDC, dt = 1 ms, best of 5 (baseline of {repeats}): the model compiled by numba "
+                             "vs the same code as plain Python (NUMBA_DISABLE_JIT=1)")}
 
 
-def bench_batch(n: int, t_to: float | None, baseline_n: int = 4) -> dict:
-    from isg_hil.batch import sweep
-
-    soc = [float(x) for x in np.linspace(0.45, 0.65, n)]
+def bench_sweep(n: int, t_to: float | None, baseline_n: int = 4) -> dict:
     seconds = t_to or 1180.0
-
-    def vehicle_seconds_per_s(values, compiled: bool) -> float:
-        started = time.perf_counter()
-        sweep([{"soc": x, "dt": 0.01} for x in values], "nedc", 1, 0.0, t_to, compiled=compiled)
-        return len(values) * seconds / (time.perf_counter() - started)
-
-    vehicle_seconds_per_s(soc[:2], True)                       # compile (or load) first
-    return {"batch_vehicle_seconds_per_s": vehicle_seconds_per_s(soc, True), "batch_n": n,
-            "batch_baseline_vehicle_seconds_per_s": vehicle_seconds_per_s(soc[:baseline_n], False),
-            "batch_note": (f"isg_hil.sweep of {n} initial-SoC variants, NEDC 0-{seconds:g} s, controllers and plant at "
-                           f"10 ms, one core, the compiled loop vs the Python loop ({baseline_n} variants)")}
+    return {"sweep_vehicle_seconds_per_s": _measure(_SWEEP, False, n, seconds)["rate"], "sweep_n": n,
+            "sweep_baseline_vehicle_seconds_per_s": _measure(_SWEEP, True, baseline_n, seconds)["rate"],
+            "sweep_note": (f"isg_hil.sweep of {n} initial-SoC points, NEDC 0-{seconds:g} s, controllers and plant at "
+                           f"10 ms, one core, compiled vs the same code as plain Python ({baseline_n} points)")}
 
 
 def bench_realtime(seconds: float, period_s: float = 0.001) -> dict:
@@ -217,15 +238,13 @@ def run_all(quick: bool) -> dict:
     figures.update({f"rt_500us_{k[3:]}": v for k, v in half.items() if k.startswith("rt_") and k != "rt_features"})
     figures.update(bench_roundtrip(5.0 if quick else 30.0))
     figures.update(bench_offline(1 if quick else 3))
-    figures.update(bench_batch(1000, 195.0 if quick else None))
+    figures.update(bench_sweep(1000, 195.0 if quick else None))
     return figures
 
 
 ROWS = [
     ("offline closed loop, realtime factor", "offline_realtime_factor", "offline_baseline_realtime_factor", "x"),
-    ("offline, Python loop + compiled plant", "offline_python_loop_compiled_plant_realtime_factor",
-     "offline_baseline_realtime_factor", "x"),
-    ("batch, vehicle s per wall s", "batch_vehicle_seconds_per_s", "batch_baseline_vehicle_seconds_per_s", ""),
+    ("sweep, vehicle s per wall s", "sweep_vehicle_seconds_per_s", "sweep_baseline_vehicle_seconds_per_s", ""),
     ("loop lateness p99 (1 ms)", "rt_jitter_us_p99", "rt_naive_jitter_us_p99", "us"),
     ("bus frames/s (codec + embedded bus)", "bus_frames_per_s", "bus_raw_frames_per_s", ""),
     ("HCU round trip p50", "hcu_roundtrip_us_p50", None, "us"),
@@ -241,7 +260,7 @@ def print_table(figures: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"isg-hil bench ({'quick' if figures['quick'] else 'full'}) on {figures['machine']}")
+    table = Table(title=f"isg-hil benchmark ({'quick' if figures['quick'] else 'full'}) on {figures['machine']}")
     for col in ("figure", "ours", "baseline", "ours / baseline"):
         table.add_column(col, justify="left" if col == "figure" else "right")
     for name, key, base, unit in ROWS:
@@ -254,8 +273,8 @@ def print_table(figures: dict) -> None:
           f"{figures['rt_500us_naive_jitter_us_p99']:.1f} us), {figures['rt_500us_deadline_misses']} misses "
           f"of {figures['rt_500us_steps']} steps")
     print(f"deadline misses: {figures['rt_deadline_misses']} of {figures['rt_steps']} steps; "
-          f"in effect: {', '.join(figures['rt_features'])}; batch N = {figures['batch_n']}")
-    print(f"note: {figures['offline_note']}; {figures['batch_note']}")
+          f"in effect: {', '.join(figures['rt_features'])}; sweep N = {figures['sweep_n']}")
+    print(f"note: {figures['offline_note']}; {figures['sweep_note']}")
 
 
 def main(args) -> int:

@@ -1,0 +1,57 @@
+"""A run directory: `summary.json` and `timeseries.csv`, written in one place for every kind of run
+(`simulate`, `plant`, `run`, a harness scenario), and its short summary on the terminal."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from isg_hil import config, metrics
+from isg_hil.sim import TIMESERIES_COLUMNS, RunResult
+
+
+def summary_of(result: RunResult, cal: config.Calibration, cycle_name: str, repeat: int,
+               segment: tuple[float | None, float | None] | None = None, **extra) -> dict:
+    """`summary.json` of a run: the figures of `metrics.summarise`, which code ran the model
+    (`loop`: "compiled" or "python"), the segment, whether it completed, and `extra` sections."""
+    summary = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, cycle_name, repeat)
+    summary["loop"] = result.loop
+    if segment is not None:
+        summary["segment_s"] = [segment[0] or 0.0, segment[1]]
+    summary.update(extra)
+    return summary
+
+
+def write_run(out: Path, summary: dict, rows: list) -> None:
+    out = Path(out)
+    with (out / "timeseries.csv").open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(TIMESERIES_COLUMNS)
+        writer.writerows([f"{x:.6g}" if isinstance(x, float) else x for x in row] for row in rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def print_summary(out: Path, s: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{s['cycle']} x{s['repeat']}  driver={s['driver']} regen={s['regen']} variant={s['variant']}")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    e, err = s["energy_kJ"], s["speed_error_kmh"]
+    for name, value in [
+        ("distance", f"{s['distance_km']:.3f} km"),
+        ("speed error rms / max", f"{err['rms']:.2f} / {err['max_abs']:.2f} km/h"),
+        ("outside tolerance", f"{err['outside_tolerance_s']:.2f} s"),
+        ("pedal switches", f"{s['pedal']['switches']} ({s['pedal']['switches_per_min']:.2f}/min)"),
+        ("air / roll", f"{e['air']:.0f} / {e['roll']:.0f} kJ"),
+        ("engine loss / kinetic", f"{e['engine_loss']:.0f} / {e['kinetic']:.0f} kJ"),
+        ("mech brake / regen", f"{e['mech_brake']:.0f} / {e['regen']:.0f} kJ"),
+        ("SoC start -> end", f"{s['soc']['start']:.3f} -> {s['soc']['end']:.3f}"),
+        ("fuel", f"{s['fuel']['grams']:.1f} g, {s['fuel']['l_per_100km']:.2f} L/100 km"),
+        ("real-time factor", f"{s['realtime_factor']:.0f}x ({s['loop']} model)"),
+    ]:
+        table.add_row(name, value)
+    Console().print(table)
+    print(out)
