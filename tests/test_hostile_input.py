@@ -47,15 +47,15 @@ frames = st.lists(st.builds(
 
 @settings(max_examples=150, deadline=None)
 @given(frames)
-def test_random_frames_never_crash_the_hcu_and_never_pass_unchecked(batch):
+def test_random_frames_never_crash_the_hcu_and_never_pass_unchecked(wire):
     cal = config.load_calibration()
-    node = HcuNode(QueueBus(batch), CONTRACT, sim.Hcu(cal, sim.RunOptions()), 0.01)
+    node = HcuNode(QueueBus(wire), CONTRACT, sim.Hcu(cal, sim.RunOptions()), 0.01)
     before = CONTRACT.status_defaults()
     node.receive()
     node.step()
     for fid, sup in node.supervisors.items():
         codec = CONTRACT.by_id[fid]
-        good = [m for m in batch if m.arbitration_id == fid and len(m.data) == codec.length and codec.crc_ok(bytes(m.data))]
+        good = [m for m in wire if m.arbitration_id == fid and len(m.data) == codec.length and codec.crc_ok(bytes(m.data))]
         if not good:                  # nothing passed its checks: nothing of it may have been used
             for b in codec.bindings:
                 assert getattr(node.status, b.field) == getattr(before, b.field)
@@ -63,7 +63,7 @@ def test_random_frames_never_crash_the_hcu_and_never_pass_unchecked(batch):
 
 @settings(max_examples=100, deadline=None)
 @given(frames)
-def test_random_frames_never_crash_the_bus_view(batch):
+def test_random_frames_never_crash_the_bus_view(wire):
     import threading
 
     view = BusView.__new__(BusView)              # the view without a live bus: feed it directly
@@ -75,12 +75,12 @@ def test_random_frames_never_crash_the_bus_view(batch):
     view.signal_owner = {n: t for t in view.tracks.values() for n in t.names}
     view.unknown_frames = 0
     view.lock = threading.Condition()
-    for msg in batch:
+    for msg in wire:
         view.on_message_received(msg)
     for name in view.by_name:
         f = view.frames(name)
         assert f["total"] >= f["invalid"]
-    assert view.unknown_frames == sum(1 for m in batch if m.arbitration_id not in view.tracks)
+    assert view.unknown_frames == sum(1 for m in wire if m.arbitration_id not in view.tracks)
 
 
 @pytest.mark.parametrize("text,words", [

@@ -15,11 +15,15 @@ ROOT = Path(__file__).resolve().parents[1]
 CONTRACT = BusContract()
 
 
-def synthetic_trace(path: Path, seconds: float = 2.0, soc_step: float = 0.0) -> Path:
-    """Every DBC message at its cycle time, with signals that move, as a bench would write it."""
+def synthetic_trace(path: Path, seconds: float = 2.0, soc_step: float = 0.0, t0: float = 1_800_000_000.0,
+                    jitter_s: float = 0.0) -> Path:
+    """Every DBC message at its cycle time, with signals that move, as a bench would write it;
+    `jitter_s` moves each frame by up to that much (a second recording of the same run)."""
+    import random
+
+    rng = random.Random(7)
     writer = TraceWriter(path)
     status, cmd = VehicleStatus(), HcuCommands()
-    t0 = 1_800_000_000.0
     for k in range(int(seconds / 0.01)):
         status.vehicle_speed, status.soc = k * 0.01, 0.55 + soc_step * k / 100
         status.engine_speed, cmd.isg_torque_request = 80 + k * 0.5, -20 + (k % 40)
@@ -27,7 +31,8 @@ def synthetic_trace(path: Path, seconds: float = 2.0, soc_step: float = 0.0) -> 
             if k % int(round(codec.cycle_s / 0.01)):
                 continue
             source = cmd if codec.sender == "HCU" else status
-            writer.write(can.Message(timestamp=t0 + k * 0.01 + i * 1e-4, arbitration_id=codec.frame_id,
+            writer.write(can.Message(timestamp=t0 + k * 0.01 + i * 1e-4 + rng.uniform(0.0, jitter_s),
+                                     arbitration_id=codec.frame_id,
                                      data=codec.encode(source, k), is_extended_id=False))
     writer.close()
     return path
@@ -57,8 +62,11 @@ def isg_hil(*args):
 def test_diff_passes_on_equal_traces_and_names_the_signal_that_differs(tmp_path):
     a = synthetic_trace(tmp_path / "a.log")
     b = synthetic_trace(tmp_path / "b.log", soc_step=0.001)        # SoC drifts by 0.1 %/s in b
-    same = isg_hil("trace", "diff", str(a), str(tmp_path / "a.log"))
-    assert same.returncode == 0, same.stderr
+    # the same run recorded again: another start time, every frame up to 2 ms late
+    again = synthetic_trace(tmp_path / "again.log", t0=1_800_000_123.4, jitter_s=0.002)
+    assert again.read_bytes() != a.read_bytes()
+    same = isg_hil("trace", "diff", str(a), str(again))
+    assert same.returncode == 0, same.stdout + same.stderr
     proc = isg_hil("trace", "diff", str(a), str(b), "--json")
     assert proc.returncode == 1, proc.stderr
     import json

@@ -43,6 +43,19 @@ def cache_dir(digest: str) -> Path:
     return Path(root) / "isg-hil" / "numba" / digest[:20]
 
 
+def _prune(directory: Path, days: float = 2.0) -> None:
+    """Drop the caches of other sources not touched for `days` (each edit leaves one behind)."""
+    import shutil
+    import time
+
+    try:
+        for sibling in directory.parent.iterdir():
+            if sibling != directory and time.time() - sibling.stat().st_mtime > days * 86400:
+                shutil.rmtree(sibling, ignore_errors=True)
+    except OSError:
+        pass
+
+
 def _identity(function):
     return function
 
@@ -51,6 +64,7 @@ def _setup():
     if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return _identity, "python"
     directory = cache_dir(source_digest())
+    _prune(directory)
     os.environ["NUMBA_CACHE_DIR"] = str(directory)       # read by numba when it is first imported
     try:
         import numba

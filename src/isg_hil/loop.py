@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import math
 
-from isg_hil.driver.base import PEDAL_PRESSED, derive_driver, pedal_lag, pedal_state_index, perceive
+from isg_hil.driver.base import derive_driver, pedal_lag, pedal_state_index, perceive
 from isg_hil.driver.conventional import pi_step
 from isg_hil.driver.rule_based import lookahead_step
 from isg_hil.hcu.regen import derive_regen
 from isg_hil.hcu.strategy import hcu_step
 from isg_hil.jit import compiled
+from isg_hil.metrics import PEDAL_PRESSED
 from isg_hil.nodes.bms import bms_step, power_limits
 from isg_hil.nodes.brakes import brake_force
 from isg_hil.nodes.ems import ems_step, running

@@ -7,7 +7,7 @@ from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 SPEED_TOLERANCE_KMH = 2.0       # UNECE R83: +-2 km/h ...
 TIME_TOLERANCE_S = 1.0          # ... and +-1 s
-PEDAL_THRESHOLD = 0.005         # a pedal counts as pressed above 0.5 % travel
+PEDAL_PRESSED = 0.005           # a pedal counts as pressed above 0.5 % travel (the drivers use it too)
 
 
 def tolerance_band(v_target_kmh: np.ndarray, sample_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -26,8 +26,8 @@ def outside_tolerance_s(v_target_kmh: np.ndarray, v_kmh: np.ndarray, sample_s: f
 def pedal_states(alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
     """0 = gas (alpha > 0.5 %), 1 = neither, 2 = brake (beta > 0.5 %)."""
     states = np.ones(len(alpha), dtype=np.int8)
-    states[alpha > PEDAL_THRESHOLD] = 0
-    states[beta > PEDAL_THRESHOLD] = 2
+    states[alpha > PEDAL_PRESSED] = 0
+    states[beta > PEDAL_PRESSED] = 2
     return states
 
 

@@ -178,13 +178,15 @@ def _fill(p, fields, source, choices_of) -> None:
             p[name] = value * RPM if key.endswith("_rpm") else value
 
 
-def _choices(cls):
-    def of(key: str) -> tuple:
-        node = cls
-        for part in key.split(".")[:-1]:
-            node = typing.get_type_hints(node)[part]
-        return {f.name: f for f in dataclasses.fields(node)}[key.split(".")[-1]].metadata["choices"]
-    return of
+def _choices_of(key: str) -> tuple:
+    """The choices of a calibration key's field (`config._choice`)."""
+    node = config.Calibration
+    for part in key.split(".")[:-1]:
+        node = typing.get_type_hints(node)[part]
+    return {f.name: f for f in dataclasses.fields(node)}[key.split(".")[-1]].metadata["choices"]
+
+
+CHOICES = {key: _choices_of(key) for _, _, key, kind in CALIBRATION_FIELDS if kind == "choice"}
 
 
 def parameters(cal: config.Calibration, opts: RunOptions) -> np.ndarray:
@@ -197,7 +199,7 @@ def parameters(cal: config.Calibration, opts: RunOptions) -> np.ndarray:
     variant = VARIANTS[opts.variant]
     params = new(PARAMS)
     p = params[0]
-    _fill(p, CALIBRATION_FIELDS, cal, _choices(config.Calibration))
+    _fill(p, CALIBRATION_FIELDS, cal, CHOICES.__getitem__)
     _fill(p, ENGINE_FIELDS, SimpleNamespace(engine=getattr(cal.ems, variant.engine)), None)
     p["cycle_s"], p["dt"] = opts.cycle_s, opts.dt
     p["steps"] = int(round(opts.cycle_s / opts.dt))

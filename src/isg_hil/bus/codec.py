@@ -22,6 +22,7 @@ import cantools
 
 from isg_hil.bus.e2e import Profile2Crc
 from isg_hil.signals import HcuCommands, VehicleStatus
+from isg_hil.units import KMH, RPM
 
 
 
@@ -37,7 +38,7 @@ def default_dbc() -> Path:
 #: DBC unit -> factor that turns a physical DBC value into the SI unit of the dataclass field.
 UNIT_TO_SI = {
     "": 1.0, "Nm": 1.0, "V": 1.0, "A": 1.0, "g/s": 1.0,
-    "rpm": 2.0 * math.pi / 60.0, "km/h": 1.0 / 3.6, "%": 0.01, "kW": 1000.0,
+    "rpm": RPM, "km/h": KMH, "%": 0.01, "kW": 1000.0,
 }
 COUNTER_MODULO = 16
 FIELD_KINDS = {"bool": bool, "int": int, "float": float}

@@ -1,7 +1,7 @@
 """A drive cycle: target speed, the driver's gear selection and the clutch-disengaged periods.
 
 A cycle is composed of segment tables (`data/<name>.csv`): within a segment the speed changes
-linearly. The gear column follows `shared/reference/nedc.md`: ``n`` = gear n with the clutch
+linearly. The gear column is the schedule of UNECE R83 Annex 4a (`docs/cycles.md`): ``n`` = gear n with the clutch
 engaged, ``PM`` = neutral with the clutch engaged, ``Kn`` = gear n selected with the clutch
 disengaged, ``GC`` = a gear change with the clutch disengaged (the next gear is being selected).
 """

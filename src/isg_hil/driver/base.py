@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 from isg_hil.jit import compiled
+from isg_hil.metrics import PEDAL_PRESSED
 
 H1, H21, H22, H3 = 0, 1, 2, 3
 STATES = ("H1", "H2,1", "H2,2", "H3")
-PEDAL_PRESSED = 0.005        # a pedal travel above this is a pressed pedal (0.5 %)
 
 
 @compiled

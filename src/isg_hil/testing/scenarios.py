@@ -8,7 +8,7 @@ A scenario is a TOML table (`harness/scenarios.toml`), either a segment of a nam
     from_s = 0
     to_s = 195
 
-or its own segment table in the cycle format of `shared/reference/nedc.md`
+or its own segment table in the cycle format of `docs/cycles.md`
 (`[duration_s, from_kmh, to_kmh, gear, operation]`, gear n, Kn, PM or GC), which the driver model
 follows. Optional keys: `soc` (initial SoC), `driver` (`lookahead` or `pi`), `pedals` (windows in
 which the pedals are held at fixed travel instead of the driver model's: coast-down, a fixed brake
