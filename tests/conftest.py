@@ -6,6 +6,7 @@ from isg_hil import config, metrics, sim
 from isg_hil.cycles import load_cycle
 from isg_hil.options import RunOptions
 
+
 @pytest.fixture(scope="session")
 def cal():
     return config.load_calibration()

@@ -6,9 +6,9 @@ import sys
 import warnings
 
 import pytest
+from cantools.autosar.end_to_end import compute_profile2_crc
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from cantools.autosar.end_to_end import compute_profile2_crc
 
 from isg_hil.bus.codec import BusContract, ContractError, default_dbc
 from isg_hil.bus.supervision import MessageSupervisor

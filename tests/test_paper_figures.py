@@ -1,7 +1,6 @@
 """The reference paper's results, reproduced by the offline closed loop (README, "Results")."""
 
 import pytest
-
 from conftest import summary_of
 
 pytestmark = pytest.mark.slow

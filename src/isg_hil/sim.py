@@ -1,7 +1,9 @@
-"""The offline closed loop: driver, HCU, plant-side ECUs and plant in one process, no bus, no clock,
-as fast as the CPU allows (`loop.run_cycles`, compiled by numba unless `NUMBA_DISABLE_JIT=1`).
-A run is cut into chunks of cycles, for progress and Ctrl-C between them; after each chunk the
-state is checked to be finite (the compiled code divides without raising, `jit`)."""
+"""Runs of the model: its records (`Records`), the offline closed loop (`run`: driver, HCU,
+plant-side ECUs and plant in one process, no bus, no clock, as fast as the CPU allows), a sweep
+point's row (`summary_row`), and our HCU for the HCU process (`Hcu`). All of them call
+`loop`, compiled by numba unless `NUMBA_DISABLE_JIT=1`. A run is cut into chunks of cycles, for
+progress and Ctrl-C between them; after each chunk the state is checked to be finite (the
+compiled code divides without raising, `jit`)."""
 
 from __future__ import annotations
 

@@ -12,7 +12,6 @@ A DBC that breaks these rules is refused at load with a one-line `ContractError`
 
 from __future__ import annotations
 
-import math
 import os
 import re
 from dataclasses import dataclass, fields
@@ -23,7 +22,6 @@ import cantools
 from isg_hil.bus.e2e import Profile2Crc
 from isg_hil.signals import HcuCommands, VehicleStatus
 from isg_hil.units import KMH, RPM
-
 
 
 def default_dbc() -> Path:

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 PR_SET_TIMERSLACK = 29
 SPIN_SHARE = 0.1      # never spin more than this share of the period: the CPU is shared with the peers
 

@@ -23,11 +23,11 @@ import can
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
-from isg_hil.sim import Hcu
 from isg_hil.realtime import DeadlineClock
 from isg_hil.realtime.loop import try_realtime_priority
 from isg_hil.shell.common import ShellError, StopFlag, frame
 from isg_hil.signals import IsgMode
+from isg_hil.sim import Hcu
 
 ISG_NEEDS = ("EMS", "MCU", "BMS")     # senders without whose status the ISG is switched off
 

@@ -38,8 +38,7 @@ from isg_hil.realtime import DeadlineClock
 from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
 from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame
-from isg_hil.signals import HcuCommands, VehicleStatus
-
+from isg_hil.signals import VehicleStatus
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (README, "The bus")
 

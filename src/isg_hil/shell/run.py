@@ -18,8 +18,8 @@ from pathlib import Path
 
 from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
 from isg_hil.bus.selection import needs_embedded_server, open_bus, select_bus
-from isg_hil.shell.common import ShellError
 from isg_hil.processes import child_setup
+from isg_hil.shell.common import ShellError
 
 
 @dataclass

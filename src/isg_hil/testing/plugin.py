@@ -178,7 +178,6 @@ class HarnessBench:
     def start(self, scenario: str, soc: float | None = None) -> BenchRun:
         import dataclasses
 
-
         from isg_hil.bus.selection import open_bus
         from isg_hil.shell.run import HcuProcess, hcu_command, our_hcu_command
         from isg_hil.testing.bench import START_MARGIN_S, BenchParams, BenchProcess, BenchStartError

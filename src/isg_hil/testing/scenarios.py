@@ -23,8 +23,8 @@ from pathlib import Path
 
 from isg_hil.config import read_toml
 from isg_hil.cycles import CycleError, DriveCycle, load_cycle, parse_segments, sample_segments
-from isg_hil.options import DRIVERS
 from isg_hil.driver.scripted import PedalWindow
+from isg_hil.options import DRIVERS
 from isg_hil.testing.faults import Fault
 
 KEYS = {"description", "cycle", "from_s", "to_s", "segments", "soc", "driver", "pedals", "faults"}
