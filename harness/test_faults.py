@@ -17,8 +17,8 @@ def cruise(bench):
     run.view.wait_for("VehicleSpeed", above=47.0, timeout=40.0)
     run.sleep(2.0)
     mcu = run.view.table("HCU_McuCommand", run.now() - 1.0, run.now())
-    assert (mcu["IsgMode"] == IsgMode.TORQUE).mean() > 0.9, \
-        "precondition: the ISG is not in torque mode while cruising, the reaction cannot be seen"
+    run.require((mcu["IsgMode"] == IsgMode.TORQUE).mean() > 0.9,
+                "the ISG is in torque mode while cruising (else a reaction cannot be seen)")
     return run
 
 

@@ -48,7 +48,7 @@ def test_with_the_contactor_open_the_isg_rests_and_the_engine_keeps_running(benc
     run.wait_done()
     bms = run.view.table("BMS_Status", 0.0, 25.0)
     t_open = first_time(bms["t"], bms["ContactorClosed"] == 0)
-    assert t_open is not None and t_open < 1.2, "precondition: the BMS did not report its contactor open"
+    run.require(t_open is not None and t_open < 1.2, "the BMS reports its contactor open")
     settle = t_open + requirements["reaction"]["reaction_cycles"] * 0.01 + 0.02
     mcu = run.view.table("HCU_McuCommand", settle, 25.0)
     bad = (mcu["IsgTorqueRequest"] != 0.0) | (mcu["IsgMode"] == IsgMode.CRANK)

@@ -25,8 +25,9 @@ def test_reg3_regenerative_torque_does_not_depend_on_brake_pedal_travel(bench, r
     light = regen_samples(run, 28.3, 32.0)       # 5 % travel (the first 0.3 s: the pedal lag)
     firm = regen_samples(run, 44.3, 45.0)        # 25 % travel
     for name, (_, _, travel, switch) in (("light", light), ("firm", firm)):
-        assert travel.size > 20 and (switch == 1).all(), (
-            f"precondition: the {name} brake application gave {travel.size} REGEN frames, brake switch not always on")
+        run.require(travel.size > 20 and (switch == 1).all(),
+                    f"the {name} brake application gives more than 20 REGEN frames with the brake switch on "
+                    f"(it gave {travel.size})")
     bins = np.arange(0.0, 8000.0, r["speed_bin_rpm"])
     compared = 0
     for lo, hi in zip(bins[:-1], bins[1:]):
@@ -41,7 +42,7 @@ def test_reg3_regenerative_torque_does_not_depend_on_brake_pedal_travel(bench, r
             f"REQ-REG-1: at {lo:.0f}-{hi:.0f} rpm the regenerative torque was {ta:.1f} N m at "
             f"{np.median(light[2]):.0f} % brake travel and {tb:.1f} N m at {np.median(firm[2]):.0f} % "
             f"(allowed difference {allowed:.1f} N m)")
-    assert compared >= 3, f"precondition: only {compared} engine-speed bins seen in both brake applications"
+    run.require(compared >= 3, f"3 engine-speed bins seen in both brake applications (seen: {compared})")
 
 
 @pytest.mark.requirement("REQ-REG-2", "hard braking: regeneration fades out before the engine could stall")
@@ -50,7 +51,7 @@ def test_hard_braking_fades_regen_out_and_never_stalls_the_engine(bench, require
     summary = run.wait_done()
     r = requirements["regen"]
     speed, torque, travel, _ = regen_samples(run, 0.0, 35.0)
-    assert (travel > 20.0).any(), "precondition: no hard brake application seen"
+    run.require((travel > 20.0).any(), "a hard brake application (over 20 % travel) during regeneration")
     # the HCU answers the engine speed it last heard: judge each command against the highest engine
     # speed of the last limit_age_s (as REQ-TRQ-1 does for the torque limits)
     mcu = run.view.table("HCU_McuCommand", 0.0, 35.0)
@@ -75,7 +76,7 @@ def test_coasting_in_gear_cuts_fuel_and_never_motors_the_isg(bench):
     mcu = run.view.table("HCU_McuCommand", 28.5, 40.0)
     rpm = value_at(run.view, "EngineSpeed", ems["t"])
     fast = rpm > 1500.0
-    assert fast.sum() > 100, "precondition: the engine was not above 1500 rpm while coasting"
+    run.require(fast.sum() > 100, "the engine above 1500 rpm while coasting (100 frames or more)")
     assert (ems["EngineMode"][fast] == EngineMode.FUEL_CUT).all(), (
         f"REQ-REG-3: no fuel cut in {(ems['EngineMode'][fast] != EngineMode.FUEL_CUT).sum()} frames while coasting above 1500 rpm")
     assert (mcu["IsgTorqueRequest"] <= 0.0).all(), (

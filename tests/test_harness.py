@@ -25,15 +25,17 @@ CASES = {
     "regen_from_pedal_travel": ("harness/test_regen.py::test_reg3_regenerative_torque_does_not_depend_on_brake_pedal_travel",
                                 "REQ-REG-1", "brake travel"),
     "slow_cycle": ("harness/test_commands.py::test_command_periods_match_the_dbc", "REQ-COM-1", "is off by more than"),
+    "stall": ("harness/test_commands.py::test_command_periods_match_the_dbc", "REQ-COM-1",
+              "a gap reaches the receivers' timeout"),
 }
 
 
-def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE):
+def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=()):
     junit = tmp_path / "junit.xml"
     out = tmp_path / "results"
     selections = [selection] if isinstance(selection, str) else list(selection)
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selections, "--time-scale", scale,
-               "--harness-out", str(out), "--junitxml", str(junit)]
+               "--harness-out", str(out), "--junitxml", str(junit), *extra]
     if hcu_cmd:
         command += ["--hcu-cmd", hcu_cmd]
     proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
@@ -62,6 +64,42 @@ def test_our_hcu_passes_the_same_requirements(tmp_path):
     proc, junit, out = run_harness(tmp_path, selections, None)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
+
+
+def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_path):
+    """The bench freezes for 40 ms of wall time in every attempt (fault `bench_pause`, as a stall of
+    the host would freeze it): the verdict is not a failure of our HCU but an error of the bench,
+    after the configured number of attempts, with the overrun in the message and the JUnit report."""
+    scenarios = tmp_path / "scenarios.toml"
+    text = (ROOT / "harness" / "scenarios.toml").read_text()
+    header = "[launch_from_standstill]\n"
+    assert header in text
+    scenarios.write_text(text.replace(header, header + 'faults = [{kind = "bench_pause", from_s = 5.0, pause_s = 0.04}]\n'))
+    proc, junit, _ = run_harness(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", None,
+                                 extra=("--scenarios", str(scenarios)))
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 1, output[-3000:]
+    assert "inconclusive: the bench overran by" in output and "every one overran" in output, output[-3000:]
+    case = next(ET.parse(junit).getroot().iter("testcase"))
+    assert not list(case.iter("failure")), "a bench overrun must not be reported as a failure of the HCU"
+    errors = [e.get("message", "") for e in case.iter("error")]
+    assert errors and "the bench overran by" in errors[0], errors
+    properties = {p.get("name"): p.get("value") for p in case.iter("property")}
+    assert properties.get("attempts") == "3" and "overran" in properties.get("bench_overruns", ""), properties
+
+
+def test_an_unmet_precondition_is_inconclusive_and_named(tmp_path):
+    """The base13 variant never puts the ISG in torque mode: the fault tests cannot see a reaction,
+    so their verdict is inconclusive (a skip that names the precondition), not a failure."""
+    hcu = f"{sys.executable} -m isg_hil.cli hcu --variant base13 --time-scale {SCALE}"
+    proc, junit, _ = run_harness(tmp_path, "harness/test_faults.py::test_a_delay_shorter_than_the_timeout_causes_no_reaction",
+                                 hcu)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output[-3000:]
+    assert "inconclusive: precondition not met in scenario steady_50: the ISG is in torque mode while cruising" in output
+    assert "inconclusive" in output and " failed" not in output, output[-3000:]
+    skipped = [s.get("message", "") for s in ET.parse(junit).getroot().iter("skipped")]
+    assert skipped and "inconclusive: precondition not met" in skipped[0], skipped
 
 
 def test_an_hcu_already_on_the_bus_is_judged_with_hcu_external(tmp_path):

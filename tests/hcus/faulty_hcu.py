@@ -12,7 +12,9 @@ a normal HCU. NAME:
 - bad_crc: every third command frame carries a wrong CRC;
 - regen_from_pedal_travel: under REG3, the regenerative torque with the brake switch on grows
   with the brake pedal travel (as REG1 would), instead of depending on engine speed only;
-- slow_cycle: the command frames leave every 15 ms instead of every 10 ms.
+- slow_cycle: the command frames leave every 15 ms instead of every 10 ms;
+- stall: the HCU freezes once, for 50 ms of wall time, 3 s of simulated time after it starts
+  commanding (the bench keeps time meanwhile: a failure of the HCU, not an overrun of the bench).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 
 from isg_hil import config, sim
 from isg_hil.bus.codec import BusContract
@@ -28,7 +31,8 @@ from isg_hil.shell.hcu import BusLost, HcuNode
 from isg_hil.shell.run import join_bus
 from isg_hil.signals import IsgMode
 
-FAULTS = ("ignore_soc_window", "frozen_counter", "bad_crc", "regen_from_pedal_travel", "slow_cycle")
+FAULTS = ("ignore_soc_window", "frozen_counter", "bad_crc", "regen_from_pedal_travel", "slow_cycle", "stall")
+STALL_AFTER_CYCLES, STALL_S = 300, 0.05
 
 
 class FaultyStrategy:
@@ -52,6 +56,11 @@ class FaultyStrategy:
 
 class FaultyNode(HcuNode):
     fault = ""
+
+    def step(self) -> bool:
+        if self.fault == "stall" and self.cycles == STALL_AFTER_CYCLES:
+            time.sleep(STALL_S)
+        return super().step()
 
     def command_frame(self, codec, cmd):
         msg = super().command_frame(codec, cmd)

@@ -43,12 +43,35 @@ from isg_hil.signals import VehicleStatus
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (README, "The bus")
 
 
+STALL_RECORDED_S = 1e-3           # a plant step this late (wall time) or later is recorded as a bench stall
+
+
 @dataclass
 class RealtimeOptions:
     time_scale: float = 1.0
     hcu_wait_s: float = 30.0          # wall seconds to wait for the HCU's first valid frames
     timeout_cycles: int = 3           # command supervision: cycles without a fresh frame
     spin_s: float = 200e-6            # the clock spins this long before each deadline
+
+
+class StallLog:
+    """The bench's own overruns: runs of plant steps that started `STALL_RECORDED_S` or more late,
+    as [first step's simulated time, last step's, worst lateness in wall ms]. A harness verdict over
+    a window that holds a long one is not a verdict on the HCU (`testing/plugin.py`)."""
+
+    def __init__(self, step_s: float, limit: int = 1000):
+        self.step_s, self.limit = step_s, limit
+        self.episodes: list[list[float]] = []
+        self.dropped = 0
+
+    def note(self, t: float, late_s: float) -> None:
+        last = self.episodes[-1] if self.episodes else None
+        if last is not None and t - last[1] <= 2.5 * self.step_s:
+            last[1], last[2] = t, max(last[2], round(late_s * 1e3, 3))
+        elif len(self.episodes) < self.limit:
+            self.episodes.append([t, t, round(late_s * 1e3, 3)])
+        else:
+            self.dropped += 1
 
 
 class PlantProcess:
@@ -98,6 +121,7 @@ class PlantProcess:
         self.on_cycle = None                           # (t) -> None, once per controller cycle (bench control)
         self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
+        self.stalls = StallLog(opts.dt)
         self._compile(cal)
 
     def _compile(self, cal) -> None:
@@ -224,8 +248,10 @@ class PlantProcess:
             if self.stop:
                 break
             for j in range(steps):
-                clock.wait_next()
+                late = clock.wait_next()
                 self.t = (k * steps + j) * opts.dt
+                if late >= STALL_RECORDED_S:
+                    self.stalls.note(self.t, late)
                 self.receive()
                 if j == 0:
                     if self.on_cycle is not None:
@@ -248,6 +274,9 @@ class PlantProcess:
                 if injector is not None:
                     for msg in injector.extra_frames(self.t, wall_dt, time.time()):
                         self._send(msg)
+                    if injector.pause_due_s:
+                        time.sleep(injector.pause_due_s)
+                        injector.pause_due_s = 0.0
                 if k < n - 1:
                     loop.plant_steps(r.params, r.state, 1)
         return sim.result_of(self.cycle, opts, s, log, rows, time.perf_counter() - started)
@@ -314,4 +343,5 @@ class PlantProcess:
             "unknown_frames": self.book.unknown_frames,
             "receive_latency_us": self.book.latency_summary(),
             "loop": stats,
+            "bench_stalls": self.stalls.episodes, "bench_stalls_dropped": self.stalls.dropped,
         }

@@ -15,8 +15,10 @@ Faults on the frames the bench sends to the HCU (the HCU must detect them):
 - ``disconnect``: the bench's link to the HCU is cut both ways: no status frames out, no HCU
   frames in (the plant-side ECUs must detect it and go to their safe state).
 
-And one fault of the plant itself: ``contactor_open``: the BMS opens its main contactor on an
-internal fault, whatever the HCU requests.
+And faults of the plant itself: ``contactor_open``: the BMS opens its main contactor on an
+internal fault, whatever the HCU requests; ``bench_pause``: the bench itself freezes once for
+`pause_s` of wall time, as a stall of the host would freeze it (it proves that the harness calls
+such a run inconclusive instead of blaming the HCU).
 
 Each fault is switched on by the test and off again by it, or after `frames` affected frames.
 The injector records when each fault was on (simulated time) and how many frames it touched;
@@ -36,7 +38,7 @@ from isg_hil.bus.codec import COUNTER_MODULO, BusContract
 
 FRAME_FAULTS = ("drop", "delay", "bad_crc", "frozen_counter", "out_of_range", "wrong_length")
 BUS_FAULTS = ("flood", "disconnect")
-PLANT_FAULTS = ("contactor_open",)
+PLANT_FAULTS = ("contactor_open", "bench_pause")
 KINDS = FRAME_FAULTS + BUS_FAULTS + PLANT_FAULTS
 FLOOD_FIRST_ID = 0x010
 
@@ -55,6 +57,7 @@ class Fault:
     value: float = 0.0
     length: int = 0                # wrong_length: bytes
     rate: float = 2000.0           # flood: frames per wall second
+    pause_s: float = 0.0           # bench_pause: wall seconds
 
     def describe(self) -> str:
         parts = [self.kind] + ([self.message] if self.message else [])
@@ -66,6 +69,8 @@ class Fault:
             parts.append(f"{self.length} bytes")
         elif self.kind == "flood":
             parts.append(f"{self.rate:g} frames/s")
+        elif self.kind == "bench_pause":
+            parts.append(f"{self.pause_s * 1000:g} ms")
         if self.frames is not None:
             parts.append(f"for {self.frames} frames")
         return " ".join(parts)
@@ -90,6 +95,8 @@ class Fault:
                 raise FaultError(f"fault wrong_length: length must be 0..8 and not {codec.length}, got {self.length}")
             if self.kind == "delay" and not self.delay_s > 0:
                 raise FaultError(f"fault delay: delay_s must be > 0, got {self.delay_s:g}")
+        if self.kind == "bench_pause" and not 0 < self.pause_s <= 10:
+            raise FaultError(f"fault bench_pause: pause_s must be in (0, 10] s, got {self.pause_s:g}")
         if self.kind == "flood" and not 0 < self.rate <= 50000:
             raise FaultError(f"fault flood: rate must be in (0, 50000] frames/s, got {self.rate:g}")
         if self.frames is not None and self.frames < 1:
@@ -128,6 +135,7 @@ class FaultInjector:
         self.flood_rng = random.Random(0)
         self.disconnected = 0
         self.contactor_open = 0
+        self.pause_due_s = 0.0                      # bench_pause: the bench sleeps this long at its next step
         self.switched_off: list[ActiveFault] = []   # faults that ended by themselves, to report
 
     # --- switching -----------------------------------------------------------------------------
@@ -143,6 +151,8 @@ class FaultInjector:
             self.disconnected += 1
         elif fault.kind == "contactor_open":
             self.contactor_open += 1
+        elif fault.kind == "bench_pause":
+            self.pause_due_s += fault.pause_s
         return active
 
     def off(self, fault_id: int, t: float) -> ActiveFault | None:

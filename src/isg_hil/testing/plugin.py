@@ -9,9 +9,21 @@ command; default ours), `--hcu-external` (the HCU is already on the bus: nothing
 
 Fixture `bench`: `bench.start("scenario")` starts the plant bench on that scenario (and the HCU
 under test), waits until the HCU has answered and the cycle runs, and returns a `BenchRun` with
-the decoded bus view (`run.view`), the fault injector (`run.inject(...)`, `with run.fault(...)`)
-and the end of the run (`run.wait_done()` → summary). Mark a test with
-`@pytest.mark.requirement("REQ-ID", "what it checks")`: the summary table and a failure name it.
+the decoded bus view (`run.view`), the fault injector (`run.inject(...)`, `with run.fault(...)`),
+`run.require(condition, "what must hold")` for a test's precondition, and the end of the run
+(`run.wait_done()` → summary). Mark a test with `@pytest.mark.requirement("REQ-ID", "what it
+checks")`: the summary table and a failure name it.
+
+Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
+- *passed* / *failed*: the HCU met or broke the requirement, judged on a run in which the bench
+  kept time;
+- *inconclusive*: a precondition of the test did not hold (`run.require`), so the requirement
+  could not be observed: reported as a skip whose reason starts with "inconclusive:" (neither green
+  nor red; CI does not fail on it, the table and the JUnit `<skipped>` say why);
+- *error*: the bench overran in every attempt (a plant step late by `[bench] max_stall_hcu_cycles`
+  HCU cycles or more, `harness/requirements.toml`): not a verdict on the HCU. A test whose bench
+  overran is run again, up to `[bench] attempts` times; a verdict stands only from a clean attempt,
+  and the table and the JUnit properties give the number of attempts.
 """
 
 from __future__ import annotations
@@ -28,6 +40,8 @@ import pytest
 from isg_hil.testing.faults import Fault
 
 RESULTS_KEY = pytest.StashKey[list]()
+LIMITS_KEY = pytest.StashKey[dict]()
+INCONCLUSIVE = "inconclusive: "
 
 
 def pytest_addoption(parser):
@@ -155,6 +169,11 @@ class BenchRun:
             if not self.process.finished:
                 self.clear(handle)
 
+    def require(self, condition, what: str) -> None:
+        """A precondition of the test: if it does not hold, the verdict is inconclusive, not failed."""
+        if not condition:
+            pytest.skip(f"{INCONCLUSIVE}precondition not met in scenario {self.scenario}: {what}")
+
     def wait_done(self) -> dict:
         """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
         duration = self.process.params.scenario.duration_s
@@ -245,20 +264,100 @@ def bench(hil, request):
     yield harness
     harness.close()
     report = getattr(request.node, "_isg_hil_call_report", None)
-    failed = report is not None and report.failed
+    overrun = getattr(request.node, "_isg_hil_overrun", None)
+    request.node._isg_hil_overrun = None
+    reason = overrun or ""
+    if overrun:
+        outcome = "overran"
+    elif report is not None and report.skipped:
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        reason = reason.removeprefix("Skipped: ")
+        outcome = "inconclusive" if reason.startswith(INCONCLUSIVE) else "skipped"
+    elif report is not None:
+        outcome = report.outcome
+    else:
+        outcome = "error"
+    keep = outcome in ("failed", "overran", "error")
     traces = [str(r.trace) for r in harness.runs]
     marker = request.node.get_closest_marker("requirement")
-    request.config.stash[RESULTS_KEY].append({
+    results = request.config.stash[RESULTS_KEY]
+    if results and results[-1]["nodeid"] == request.node.nodeid:       # a repeated attempt
+        previous = results.pop()
+        attempts = previous["attempts"] + 1
+    else:
+        attempts = 1
+    results.append({
+        "nodeid": request.node.nodeid, "attempts": attempts,
         "test": request.node.name, "requirement": marker.args[0] if marker and marker.args else "",
         "text": marker.args[1] if marker and len(marker.args) > 1 else "",
         "scenarios": ", ".join(r.scenario for r in harness.runs),
-        "outcome": "failed" if failed else ("passed" if report is not None and report.passed else "error"),
-        "seconds": time.monotonic() - started, "traces": traces if failed else []})
-    if not failed and not hil.option("keep_traces") and out.exists():
+        "outcome": outcome, "reason": reason, "seconds": time.monotonic() - started,
+        "traces": traces if keep else []})
+    if not keep and not hil.option("keep_traces") and out.exists():
         shutil.rmtree(out, ignore_errors=True)
 
 
 BENCH_KEY = pytest.StashKey[HarnessBench]()
+
+
+def _bench_limits(config) -> dict:
+    """`[bench]` of the requirements file: the stall that voids a verdict, the attempts."""
+    if LIMITS_KEY not in config.stash:
+        from isg_hil.testing.checks import Requirements
+
+        path = config.getoption("requirements") or _harness_file(config, "requirements.toml")
+        try:
+            limits = Requirements.load(path).get("bench", {})
+        except ValueError:
+            limits = {}
+        config.stash[LIMITS_KEY] = {"max_stall_hcu_cycles": float(limits.get("max_stall_hcu_cycles", 2.0)),
+                                    "attempts": int(limits.get("attempts", 3))}
+    return config.stash[LIMITS_KEY]
+
+
+def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float = 0.01):
+    """The worst bench stall of these runs at or beyond the limit, as one line, or None."""
+    limit_ms = max_stall_hcu_cycles * hcu_cycle_s / time_scale * 1e3
+    worst = None
+    for scenario, summary in summaries:
+        for t_from, t_to, late_ms in (summary or {}).get("bus", {}).get("bench_stalls", []):
+            if late_ms >= limit_ms and (worst is None or late_ms > worst[0]):
+                worst = (late_ms, t_from, scenario)
+    if worst is None:
+        return None
+    return (f"{INCONCLUSIVE}the bench overran by {worst[0]:.1f} ms at t = {worst[1]:.2f} s of scenario {worst[2]} "
+            f"(limit {limit_ms:.1f} ms: {max_stall_hcu_cycles:g} HCU cycle(s) at time scale {time_scale:g})")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Run a harness test again while its bench overran, up to `[bench] attempts` times."""
+    if "bench" not in getattr(item, "fixturenames", ()):
+        return None
+    from _pytest.runner import runtestprotocol
+
+    attempts = max(1, _bench_limits(item.config)["attempts"])
+    item.ihook.pytest_runtest_logstart(nodeid=item.nodeid, location=item.location)
+    overruns = []
+    for attempt in range(1, attempts + 1):
+        item.user_properties.clear()                 # the properties of the attempt that stands
+        reports = runtestprotocol(item, nextitem=nextitem, log=False)
+        overrun = next((r.isg_hil_overrun for r in reports if getattr(r, "isg_hil_overrun", None)), None)
+        if overrun is None:
+            break
+        overruns.append(overrun)
+    for report in reports:
+        if report.when == "teardown":                # JUnit takes a test's properties from its teardown
+            report.user_properties.append(("attempts", attempt))
+            if overruns:
+                report.user_properties.append(("bench_overruns", " | ".join(overruns)))
+        if overrun is not None and report.when == "call":
+            # every attempt overran: an error of the bench, not a failure of the HCU
+            report.outcome, report.when = "failed", "setup"
+            report.longrepr = f"{overrun}; {attempts} attempt(s), every one overran"
+        item.ihook.pytest_runtest_logreport(report=report)
+    item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
+    return True
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -271,6 +370,12 @@ def pytest_runtest_makereport(item, call):
     harness = item.stash.get(BENCH_KEY, None)
     if harness is None:
         return
+    limits = _bench_limits(item.config)
+    overrun = bench_overrun([(r.scenario, r.stop()) for r in harness.runs], harness.hil.time_scale,
+                            limits["max_stall_hcu_cycles"])
+    if overrun is not None and not report.skipped:
+        report.isg_hil_overrun = overrun            # the protocol above runs the test again
+        item._isg_hil_overrun = overrun
     marker = item.get_closest_marker("requirement")
     if marker and marker.args:
         item.user_properties.append(("requirement", marker.args[0]))
@@ -290,12 +395,19 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     from rich.table import Table
 
     table = Table(title="isg-hil harness: HCU requirements")
-    for col in ("requirement", "test", "scenario", "result", "s", "trace kept"):
-        table.add_column(col, justify="right" if col == "s" else "left", overflow="fold")
-    style = {"passed": "green", "failed": "bold red", "error": "yellow"}
+    for col in ("requirement", "test", "scenario", "result", "tries", "s", "trace kept"):
+        table.add_column(col, justify="right" if col in ("s", "tries") else "left", overflow="fold")
+    style = {"passed": "green", "failed": "bold red", "error": "yellow", "overran": "yellow",
+             "inconclusive": "yellow", "skipped": "dim"}
+    shown = {"overran": "error: bench overran"}
     for r in results:
-        table.add_row(r["requirement"], r["test"], r["scenarios"], f"[{style[r['outcome']]}]{r['outcome']}[/]",
+        outcome = r["outcome"]
+        table.add_row(r["requirement"], r["test"], r["scenarios"],
+                      f"[{style.get(outcome, 'yellow')}]{shown.get(outcome, outcome)}[/]", str(r["attempts"]),
                       f"{r['seconds']:.1f}", "\n".join(r["traces"]))
     console = Console(file=terminalreporter._tw._file if hasattr(terminalreporter._tw, "_file") else None,
                       width=max(100, terminalreporter._tw.fullwidth))
     console.print(table)
+    for r in results:
+        if r["reason"]:
+            terminalreporter.write_line(f"{r['test']}: {r['reason']}")
