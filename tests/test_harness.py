@@ -30,6 +30,13 @@ CASES = {
 }
 
 
+def judged(proc):
+    """A nested run whose bench overran in every attempt judged nothing: inconclusive here too."""
+    if "every one overran" in proc.stdout:
+        pytest.skip("inconclusive: the bench of the nested harness run overran in every attempt")
+    return proc
+
+
 def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=()):
     junit = tmp_path / "junit.xml"
     out = tmp_path / "results"
@@ -46,6 +53,7 @@ def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=()):
 def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
     selection, requirement, words = CASES[fault]
     proc, junit, out = run_harness(tmp_path, selection, f"{sys.executable} {FAULTY} --fault {fault}")
+    judged(proc)
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert f"{requirement}:" in output and words in output, output[-3000:]
@@ -62,30 +70,63 @@ def test_our_hcu_passes_the_same_requirements(tmp_path):
     """The same selection passes against our HCU, so each failure above is the fault's."""
     selections = sorted({selection for selection, _, _ in CASES.values()})
     proc, junit, out = run_harness(tmp_path, selections, None)
+    judged(proc)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
 
 
+BENCH_STALL_TESTS = """
+import pytest
+
+from isg_hil.signals import IsgMode
+
+
+@pytest.mark.requirement("REQ-FLT-4", "a delay shorter than the timeout causes no reaction")
+def test_a_delay_while_the_bench_freezes(bench):
+    run = bench.start("steady_50")
+    run.view.wait_for("VehicleSpeed", above=47.0, timeout=40.0)
+    t0 = run.now()                                    # the view's clock: the bench's own stands still
+    with run.fault("delay", "BMS_Status", delay_s=0.015):
+        run.inject("bench_pause", pause_s=0.3)        # every status frame stops: the HCU must react
+        run.sleep(1.0)
+    mcu = run.view.table("HCU_McuCommand", t0, run.now())
+    assert (mcu["IsgMode"] == IsgMode.TORQUE).all(), "REQ-FLT-4: the HCU left torque mode"
+
+
+@pytest.mark.requirement("REQ-COM-1", "command periods match GenMsgCycleTime")
+def test_command_periods_while_the_bench_freezes(bench):
+    run = bench.start("launch_from_standstill")
+    run.sleep(3.0)
+    run.inject("bench_pause", pause_s=0.04)
+    run.wait_done()
+    p = run.view.period("HCU_EmsCommand", t_from=1.0)
+    assert p.max_ms < 3 * p.cycle_ms, f"REQ-COM-1: {p}"
+"""
+
+
 def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_path):
-    """The bench freezes for 40 ms of wall time in every attempt (fault `bench_pause`, as a stall of
-    the host would freeze it): the verdict is not a failure of our HCU but an error of the bench,
-    after the configured number of attempts, with the overrun in the message and the JUnit report."""
-    scenarios = tmp_path / "scenarios.toml"
-    text = (ROOT / "harness" / "scenarios.toml").read_text()
-    header = "[launch_from_standstill]\n"
-    assert header in text
-    scenarios.write_text(text.replace(header, header + 'faults = [{kind = "bench_pause", from_s = 5.0, pause_s = 0.04}]\n'))
-    proc, junit, _ = run_harness(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", None,
-                                 extra=("--scenarios", str(scenarios)))
+    """The bench freezes (fault `bench_pause`, as a stall of the host would freeze it) in every
+    attempt. Where that breaks the requirement (the HCU rightly reacts to its silent peers), the
+    verdict is an error of the bench after the configured attempts, never a failure of our HCU,
+    with the overrun in the message and the JUnit report; where the HCU passes all the same, the
+    pass stands and the stall is recorded."""
+    tests = tmp_path / "test_bench_stall.py"
+    tests.write_text(BENCH_STALL_TESTS)
+    proc, junit, _ = run_harness(tmp_path, str(tests), None)
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert "inconclusive: the bench overran by" in output and "every one overran" in output, output[-3000:]
-    case = next(ET.parse(junit).getroot().iter("testcase"))
-    assert not list(case.iter("failure")), "a bench overrun must not be reported as a failure of the HCU"
-    errors = [e.get("message", "") for e in case.iter("error")]
+    cases = {c.get("name"): c for c in ET.parse(junit).getroot().iter("testcase")}
+    frozen = cases["test_a_delay_while_the_bench_freezes"]
+    assert not list(frozen.iter("failure")), "a bench overrun must not be reported as a failure of the HCU"
+    errors = [e.get("message", "") for e in frozen.iter("error")]
     assert errors and "the bench overran by" in errors[0], errors
-    properties = {p.get("name"): p.get("value") for p in case.iter("property")}
+    properties = {p.get("name"): p.get("value") for p in frozen.iter("property")}
     assert properties.get("attempts") == "3" and "overran" in properties.get("bench_overruns", ""), properties
+    passed = cases["test_command_periods_while_the_bench_freezes"]
+    assert not list(passed.iter("failure")) and not list(passed.iter("error"))
+    properties = {p.get("name"): p.get("value") for p in passed.iter("property")}
+    assert properties.get("attempts") == "1" and "overran by" in properties.get("bench_overrun_passed", ""), properties
 
 
 def test_an_unmet_precondition_is_inconclusive_and_named(tmp_path):

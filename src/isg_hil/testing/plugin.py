@@ -20,10 +20,13 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
 - *inconclusive*: a precondition of the test did not hold (`run.require`), so the requirement
   could not be observed: reported as a skip whose reason starts with "inconclusive:" (neither green
   nor red; CI does not fail on it, the table and the JUnit `<skipped>` say why);
-- *error*: the bench overran in every attempt (a plant step late by `[bench] max_stall_hcu_cycles`
-  HCU cycles or more, `harness/requirements.toml`): not a verdict on the HCU. A test whose bench
-  overran is run again, up to `[bench] attempts` times; a verdict stands only from a clean attempt,
-  and the table and the JUnit properties give the number of attempts.
+- *error*: the test failed while the bench overran, in every attempt (a plant step late by
+  `[bench] max_stall_hcu_cycles` HCU cycles or more, `harness/requirements.toml`): not a verdict
+  on the HCU. A test that failed while its bench overran is run again, up to `[bench] attempts`
+  times; a failure stands only from a clean attempt. A pass stands even if the bench stalled (a
+  stall of the bench delays or drops its frames, which can only make the HCU look worse); the
+  JUnit property `bench_overrun_passed` says so. The table and the JUnit properties give the
+  number of attempts.
 """
 
 from __future__ import annotations
@@ -373,9 +376,11 @@ def pytest_runtest_makereport(item, call):
     limits = _bench_limits(item.config)
     overrun = bench_overrun([(r.scenario, r.stop()) for r in harness.runs], harness.hil.time_scale,
                             limits["max_stall_hcu_cycles"])
-    if overrun is not None and not report.skipped:
+    if overrun is not None and report.failed:
         report.isg_hil_overrun = overrun            # the protocol above runs the test again
         item._isg_hil_overrun = overrun
+    elif overrun is not None:
+        item.user_properties.append(("bench_overrun_passed", overrun))
     marker = item.get_closest_marker("requirement")
     if marker and marker.args:
         item.user_properties.append(("requirement", marker.args[0]))
