@@ -246,7 +246,9 @@ def cmd_replay(args) -> int:
         hcu = HcuProcess(command, {**handle.environment, "ISG_HIL_TIME_SCALE": repr(scale)},
                          Path(out) / "replay-hcu.log")
         stack.callback(hcu.stop)
-        time.sleep(0.5)                       # let the HCU join before the first frame
+        if args.hcu_cmd is None:              # ours says when it is on the bus (it loads its compiled model first)
+            hcu.wait_ready(30.0)
+        time.sleep(0.5)                       # let the HCU join (and start its clock) before the first frame
         _say(args, f"replaying {len(status)} status frames of {args.trace} ({status[-1][0]:.1f} s wall, "
                    f"recorded at time scale {scale:g}) to HCU pid {hcu.pid}")
         replayed = replay(bus, status, stop, hcu.died)

@@ -12,6 +12,7 @@ import os
 import shlex
 import subprocess
 import sys
+import time
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +59,9 @@ def join_bus(interface: str | None, channel: str | None):
     return open_bus(config), config
 
 
+READY_BANNER = "hcu: on "     # what our HCU (`isg-hil hcu`) prints once it is on the bus and about to run
+
+
 class HcuProcess:
     """The HCU under test as a child process, its stderr kept in a log file."""
 
@@ -87,6 +91,23 @@ class HcuProcess:
         lines = self.log_path.read_text(errors="replace").strip().splitlines()
         last = lines[-1] if lines else "no output"
         return f"the HCU process exited with status {code} before the run ended: {last} (log: {self.log_path})"
+
+    def wait_ready(self, timeout_s: float, banner: str = READY_BANNER) -> bool:
+        """Wait until the HCU's log shows `banner` (our HCU prints it once it is on the bus, after
+        loading its compiled model); False if it did not within `timeout_s`."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            reason = self.died()
+            if reason:
+                raise ShellError(reason)
+            self.log.flush()
+            try:
+                if banner in self.log_path.read_text(errors="replace"):
+                    return True
+            except OSError:
+                pass
+            time.sleep(0.02)
+        return False
 
     def stop(self, grace_s: float = 5.0) -> int | None:
         if self.process.poll() is None:
