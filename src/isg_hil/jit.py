@@ -78,13 +78,4 @@ def _setup():
 
 compiled, LOOP = _setup()
 
-
-def inlined(function):
-    """`compiled`, and inlined into its callers by numba itself (for a part of the loop called once per
-    cycle with arrays, whose call LLVM would otherwise not inline)."""
-    if LOOP != "compiled":
-        return function
-    import numba
-
-    return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(function)
 ENABLED = LOOP == "compiled"

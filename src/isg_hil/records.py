@@ -1,5 +1,5 @@
 """The records the model core computes on: numpy structured dtypes, which numba reads and writes
-by field name, and plain Python reads as `numpy.record` attributes (the same code either way).
+by field name; the same code run as plain Python gets `PythonRecord`s with the same fields.
 
 - `PARAMS`, one run's parameters, is derived from the calibration schema (`config.py`): every leaf
   of every `ecus/*.toml` table is a field named by its dotted key with "_" (`vehicle.mass_kg` ->

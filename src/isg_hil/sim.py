@@ -138,6 +138,8 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
     arrays = cycle_arrays(cycle)
     n = len(cycle.speed_m_s)
     log, rows = log_arrays(n, opts)
+    # zero cycles: compiles (or loads from the disk cache) the loop before the clock starts
+    loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, script, 0, 0, NO_BAND, NO_BAND, log, rows)
     started = time.perf_counter()
     for k in range(0, n, CHUNK_CYCLES):
         loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, script, k, min(k + CHUNK_CYCLES, n),
@@ -154,6 +156,8 @@ def summary_row(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions, ba
     n = len(cycle.speed_m_s)
     arrays = cycle_arrays(cycle)
     no_log, no_rows = np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, loop.ROW_COLUMNS))
+    loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, NO_SCRIPT, 0, 0, band[0], band[1],
+                    no_log, no_rows)                 # compile (or load) before the clock starts
     started = time.perf_counter()
     for k in range(0, n, ROW_CHUNK_CYCLES):
         loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, NO_SCRIPT, k,
@@ -185,17 +189,5 @@ class Hcu:
         r = self.records
         r.status[0] = self._status_values(status)
         loop.hcu_cycle(r.params, r.hcu, r.status, r.commands)
-        return HcuCommands(*r.commands[0].tolist())
+        return records.as_dataclass(r.commands[0], HcuCommands)
 
-
-def compile_now() -> None:
-    """Compile (or load from the disk cache) the loop's entry points on empty input, so that no run's
-    wall time (its real-time factor) includes it."""
-    if not jit.ENABLED:
-        return
-    cal = config.load_calibration()
-    r = Records.of(cal, RunOptions())
-    arrays = (np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.bool_))
-    log, rows = np.zeros((0, loop.LOG_COLUMNS)), np.zeros((0, loop.ROW_COLUMNS))
-    loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, NO_SCRIPT, 0, 0, NO_BAND, NO_BAND,
-                    log, rows)
