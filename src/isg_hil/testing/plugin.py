@@ -69,6 +69,43 @@ def pytest_addoption(parser):
 def pytest_configure(config):
     config.addinivalue_line("markers", "requirement(id, text): the HCU requirement a harness test checks")
     config.stash[RESULTS_KEY] = []
+    config.pluginmanager.register(_ResultCollector(config.stash[RESULTS_KEY]), "isg-hil-results")
+    _run_serially_on_a_shared_bus(config)
+
+
+class _ResultCollector:
+    """Collects each harness test's row of the summary table from its teardown report, where the
+    test ran in this process or in a pytest-xdist worker."""
+
+    def __init__(self, results: list):
+        self.results = results
+
+    def pytest_runtest_logreport(self, report):
+        result = getattr(report, "isg_hil_result", None)
+        if result is not None:
+            self.results.append(result)
+
+
+def _run_serially_on_a_shared_bus(config) -> None:
+    """Scenarios run side by side (pytest-xdist's `-n N`) only where each worker has a bus of its
+    own: the embedded bus, which every worker starts for itself. On socketcan (vcan0, a real
+    adapter) or with `--hcu-external` all benches would share one bus and one HCU, so xdist is
+    switched off before it starts its workers (its own `pytest_configure` runs last)."""
+    if not getattr(config.option, "tx", None) or getattr(config.option, "dist", "no") == "no":
+        return
+    from isg_hil.bus.selection import BusSelectionError, needs_embedded_server, select_bus
+
+    try:
+        shared = config.getoption("hcu_external") or not needs_embedded_server(
+            select_bus(config.getoption("interface"), config.getoption("channel")))
+    except BusSelectionError:
+        return                                # the `hil` fixture reports it as one line
+    if shared:
+        config.option.dist, config.option.tx = "no", []
+        config.option.numprocesses = 0
+        config.issue_config_time_warning(pytest.PytestConfigWarning(
+            "isg-hil harness: the bus is shared (socketcan or --hcu-external): scenarios run one after "
+            "another, -n is ignored"), stacklevel=2)
 
 
 # --- the session: bus, contract, scenarios ----------------------------------------------------
@@ -283,19 +320,13 @@ def bench(hil, request):
     keep = outcome in ("failed", "overran", "error")
     traces = [str(r.trace) for r in harness.runs]
     marker = request.node.get_closest_marker("requirement")
-    results = request.config.stash[RESULTS_KEY]
-    if results and results[-1]["nodeid"] == request.node.nodeid:       # a repeated attempt
-        previous = results.pop()
-        attempts = previous["attempts"] + 1
-    else:
-        attempts = 1
-    results.append({
-        "nodeid": request.node.nodeid, "attempts": attempts,
+    request.node._isg_hil_result = {       # the protocol below puts it on the teardown report
+        "nodeid": request.node.nodeid,
         "test": request.node.name, "requirement": marker.args[0] if marker and marker.args else "",
         "text": marker.args[1] if marker and len(marker.args) > 1 else "",
         "scenarios": ", ".join(r.scenario for r in harness.runs),
         "outcome": outcome, "reason": reason, "seconds": time.monotonic() - started,
-        "traces": traces if keep else []})
+        "traces": traces if keep else []}
     if not keep and not hil.option("keep_traces") and out.exists():
         shutil.rmtree(out, ignore_errors=True)
 
@@ -349,11 +380,15 @@ def pytest_runtest_protocol(item, nextitem):
         if overrun is None:
             break
         overruns.append(overrun)
+    result = getattr(item, "_isg_hil_result", None)
     for report in reports:
         if report.when == "teardown":                # JUnit takes a test's properties from its teardown
             report.user_properties.append(("attempts", attempt))
             if overruns:
                 report.user_properties.append(("bench_overruns", " | ".join(overruns)))
+            if result is not None:
+                # an attribute of the report, so that pytest-xdist carries it to the controller
+                report.isg_hil_result = {**result, "attempts": attempt}
         if overrun is not None and report.when == "call":
             # every attempt overran: an error of the bench, not a failure of the HCU
             report.outcome, report.when = "failed", "setup"
