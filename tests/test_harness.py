@@ -32,7 +32,7 @@ CASES = {
 
 def judged(proc):
     """A nested run whose bench overran in every attempt judged nothing: inconclusive here too."""
-    if "every one overran" in proc.stdout:
+    if "inconclusive: the bench overran by" in proc.stdout and "none clean" in proc.stdout:
         pytest.skip("inconclusive: the bench of the nested harness run overran in every attempt")
     return proc
 
@@ -115,7 +115,7 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     proc, junit, _ = run_harness(tmp_path, str(tests), None)
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
-    assert "inconclusive: the bench overran by" in output and "every one overran" in output, output[-3000:]
+    assert "inconclusive: the bench overran by" in output and "none clean" in output, output[-3000:]
     cases = {c.get("name"): c for c in ET.parse(junit).getroot().iter("testcase")}
     frozen = cases["test_a_delay_while_the_bench_freezes"]
     assert not list(frozen.iter("failure")), "a bench overrun must not be reported as a failure of the HCU"
@@ -124,7 +124,7 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     properties = {p.get("name"): p.get("value") for p in frozen.iter("property")}
     assert properties.get("attempts") == "3" and "overran" in properties.get("bench_overruns", ""), properties
     passed = cases["test_command_periods_while_the_bench_freezes"]
-    assert not list(passed.iter("failure")) and not list(passed.iter("error"))
+    assert not list(passed.iter("failure")) and not list(passed.iter("error")), output[-3000:]
     properties = {p.get("name"): p.get("value") for p in passed.iter("property")}
     assert properties.get("attempts") == "1" and "overran by" in properties.get("bench_overrun_passed", ""), properties
 
@@ -167,3 +167,21 @@ def test_an_hcu_already_on_the_bus_is_judged_with_hcu_external(tmp_path):
             _, err = hcu.communicate(timeout=10)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert "hcu: " in err and "cycles" in err          # it was our hand-started HCU that answered
+
+
+def test_an_hcu_starved_of_its_core_is_an_error_not_a_failure(tmp_path):
+    """Our (correct) HCU shares CPU 0 with a real-time hog that spins 60 ms of every 500 ms: its
+    command frames stop while it waits runnable, REQ-COM-1 is broken on the bus, and the harness
+    sees the wait in the HCU's run-queue figure: an error after three attempts ("HCU starved"),
+    never a failure. The `stall` fault above (the HCU sleeps 50 ms by itself) still fails."""
+    hcu = f"{sys.executable} {ROOT / 'tests' / 'hcus' / 'starved_hcu.py'}"
+    proc, junit, _ = run_harness(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu)
+    judged(proc)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 1, output[-3000:]
+    assert "inconclusive: the HCU under test waited" in output and "none clean" in output, output[-3000:]
+    assert "starved" in output, output[-3000:]                        # the table: "error: HCU starved"
+    case = next(ET.parse(junit).getroot().iter("testcase"))
+    assert not list(case.iter("failure")), "a starved HCU must not be reported as failing"
+    errors = [e.get("message", "") for e in case.iter("error")]
+    assert errors and "for a CPU (runnable, not running)" in errors[0], errors

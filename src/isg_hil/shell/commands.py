@@ -17,6 +17,7 @@ from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
+from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
 from isg_hil.run_inputs import prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
@@ -105,7 +106,7 @@ def cmd_run(args) -> int:
         command = hcu_command(args.hcu_cmd, our_hcu_command(args.variant, args.regen, args.time_scale,
                                                             args.dbc, args.ecus))
         env = {**handle.environment, "ISG_HIL_TIME_SCALE": repr(args.time_scale)}
-        hcu = HcuProcess(command, env, out / "hcu.log")
+        hcu = HcuProcess(command, env, out / "hcu.log", args.hcu_priority)
         stack.callback(hcu.stop)
         plant.hcu_pid = hcu.pid
         plant.watch = hcu.died
@@ -279,6 +280,13 @@ def _print_diffs(title: str, diffs, as_json: bool) -> int:
     return len(failed)
 
 
+def _scheduling_class(text: str) -> SchedulingClass:
+    try:
+        return parse_scheduling_class(text)
+    except SchedulingClassError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--hcu-priority ")) from None
+
+
 def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
     """Register the bus commands; returns {name: handler}."""
     p = sub.add_parser("plant", help="the plant process on a bus (waits for an HCU)")
@@ -292,6 +300,9 @@ def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
     add_bench_options(p, seconds)
     p.add_argument("--hcu-cmd", default=None, metavar="COMMAND",
                    help="run this HCU instead of ours; it gets CAN_INTERFACE, CAN_CHANNEL and ISG_HIL_TIME_SCALE")
+    p.add_argument("--hcu-priority", type=_scheduling_class, default=SchedulingClass(), metavar="CLASS",
+                   help="scheduling class of the HCU process: other (default: as it starts; ours asks for "
+                        "SCHED_FIFO 10 itself), fifo:N or rr:N (fifo:10 = the bench's own class)")
 
     p = sub.add_parser("hcu", help="our HCU strategy as its own process on a bus")
     add_bus_options(p, positive_float)

@@ -20,6 +20,7 @@ from pathlib import Path
 from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
 from isg_hil.bus.selection import needs_embedded_server, open_bus, select_bus
 from isg_hil.processes import child_setup
+from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError
 from isg_hil.shell.common import ShellError
 
 
@@ -65,18 +66,33 @@ READY_BANNER = "hcu: on "     # what our HCU (`isg-hil hcu`) prints once it is o
 class HcuProcess:
     """The HCU under test as a child process, its stderr kept in a log file."""
 
-    def __init__(self, command: list[str], environment: dict, log_path: Path):
+    def __init__(self, command: list[str], environment: dict, log_path: Path,
+                 scheduling: SchedulingClass = SchedulingClass()):
         self.command = command
         self.log_path = log_path
+        self.scheduling = scheduling
+        try:
+            scheduling.check_permitted()
+        except SchedulingClassError as exc:
+            raise ShellError(str(exc)) from None
         log_path.parent.mkdir(parents=True, exist_ok=True)
         self.log = log_path.open("w")
+        setup = child_setup()
+
+        def in_child() -> None:
+            if setup is not None:
+                setup()
+            scheduling.apply()
+
         try:
             self.process = subprocess.Popen(command, env={**os.environ, **environment}, stdout=self.log,
-                                            stderr=subprocess.STDOUT, start_new_session=True,
-                                            preexec_fn=child_setup())
+                                            stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=in_child)
         except OSError as exc:
             self.log.close()
             raise ShellError(f"cannot start the HCU ({shlex.join(command)}): {exc.strerror}") from None
+        except subprocess.SubprocessError:
+            self.log.close()
+            raise ShellError(f"cannot start the HCU in scheduling class {scheduling} (refused by the OS)") from None
 
     @property
     def pid(self) -> int:

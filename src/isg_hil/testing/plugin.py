@@ -27,6 +27,10 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
   stall of the bench delays or drops its frames, which can only make the HCU look worse); the
   JUnit property `bench_overrun_passed` says so. The table and the JUnit properties give the
   number of attempts.
+- *error: HCU starved*: the same for an HCU under test that we started and that waited on the run
+  queue (runnable, no CPU free) for `[bench] max_hcu_wait_hcu_cycles` or more in one stretch
+  (`isg_hil.realtime.schedstat`): the machine's doing, not the HCU's. `--hcu-priority fifo:10`
+  gives it the bench's own real-time class.
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ from isg_hil.testing.faults import Fault
 RESULTS_KEY = pytest.StashKey[list]()
 LIMITS_KEY = pytest.StashKey[dict]()
 INCONCLUSIVE = "inconclusive: "
+BENCH_OVERRAN = INCONCLUSIVE + "the bench overran"
+HCU_STARVED = INCONCLUSIVE + "the HCU under test waited"
 
 
 def pytest_addoption(parser):
@@ -54,6 +60,9 @@ def pytest_addoption(parser):
     g.addoption("--hcu-cmd", default=None, metavar="COMMAND",
                 help="the HCU under test (default: ours); gets CAN_INTERFACE, CAN_CHANNEL, ISG_HIL_TIME_SCALE")
     g.addoption("--hcu-external", action="store_true", help="the HCU is already on the bus; start none")
+    g.addoption("--hcu-priority", default="other", metavar="CLASS",
+                help="scheduling class of the HCU under test: other (default: as it starts; ours asks for "
+                     "SCHED_FIFO 10 itself), fifo:N or rr:N (fifo:10 = the bench's own class)")
     g.addoption("--time-scale", type=float, default=1.0, metavar="K",
                 help="run K times faster than wall time (1 for a real HCU; default 1)")
     g.addoption("--dbc", type=Path, default=None, help="bus contract (default dbc/isg_hybrid.dbc)")
@@ -118,6 +127,7 @@ class HilSession:
     contract: object
     scenarios: dict
     time_scale: float
+    scheduling: object                   # the HCU's scheduling class (realtime.schedclass)
     stack: ExitStack = field(default_factory=ExitStack)
 
     def option(self, name):
@@ -150,9 +160,16 @@ def hil(pytestconfig):
     from isg_hil.shell.run import bring_up_bus
     from isg_hil.testing.scenarios import ScenarioError, load_scenarios
 
+    from isg_hil.realtime.schedclass import SchedulingClassError, parse_scheduling_class
+
     opt = pytestconfig.getoption
     if not opt("time_scale") > 0:
         pytest.exit(f"--time-scale must be > 0, got {opt('time_scale')}", returncode=4)
+    try:
+        scheduling = parse_scheduling_class(opt("hcu_priority"))
+        scheduling.check_permitted()
+    except SchedulingClassError as exc:
+        pytest.exit(f"isg-hil harness: {exc}", returncode=4)
     stack = ExitStack()
     try:
         contract = BusContract(opt("dbc"))
@@ -163,7 +180,7 @@ def hil(pytestconfig):
         stack.close()
         pytest.exit(f"isg-hil harness: {exc}", returncode=4)
     session = HilSession(pytestconfig, handle.config, handle.environment, describe(handle.config), contract,
-                         scenarios, opt("time_scale"), stack)
+                         scenarios, opt("time_scale"), scheduling, stack)
     yield session
     stack.close()
 
@@ -172,9 +189,10 @@ def hil(pytestconfig):
 class BenchRun:
     """A running scenario: the bus view, the faults, the bench's summary at the end."""
 
-    def __init__(self, name, process, view, hcu, out: Path):
+    def __init__(self, name, process, view, hcu, out: Path, watch=None):
         self.scenario = name
         self.process, self.view, self.hcu, self.out = process, view, hcu, out
+        self.watch = watch                   # the HCU's run-queue wait (realtime.schedstat), if we started it
         self.summary: dict | None = None
 
     @property
@@ -223,7 +241,16 @@ class BenchRun:
     def stop(self) -> dict | None:
         if self.summary is None:
             self.summary = self.process.stop()
+        if self.watch is not None:
+            self.watch.stop()
         return self.summary
+
+    def hcu_waits(self) -> list[tuple[float, float, float]]:
+        """The HCU's run-queue waits during the scenario: (t_from, t_to) in simulated s, wait in ms."""
+        if self.watch is None or self.process.started_wall is None:
+            return []
+        sim = self.process.sim_time
+        return [(sim(a), sim(b), ms) for a, b, ms in self.watch.episodes if sim(b) >= 0]
 
 
 class HarnessBench:
@@ -238,6 +265,7 @@ class HarnessBench:
         import dataclasses
 
         from isg_hil.bus.selection import open_bus
+        from isg_hil.realtime.schedstat import RunQueueWatch
         from isg_hil.shell.run import HcuProcess, hcu_command, our_hcu_command
         from isg_hil.testing.bench import START_MARGIN_S, BenchParams, BenchProcess, BenchStartError
         from isg_hil.testing.busview import BusView
@@ -258,18 +286,21 @@ class HarnessBench:
         params = BenchParams(hil.bus_config, hil.option("dbc"), hil.option("ecus"), sc, scale, out)
         process = BenchProcess(params)
         self.stack.callback(process.stop)
-        hcu = None
+        hcu = watch = None
         if not hil.option("hcu_external"):
             command = hcu_command(hil.option("hcu_cmd"), our_hcu_command("torquesplit", "reg3", scale,
                                                                           hil.option("dbc"), hil.option("ecus")))
-            hcu = HcuProcess(command, {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale)}, out / "hcu.log")
+            hcu = HcuProcess(command, {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale)}, out / "hcu.log",
+                             hil.scheduling)
             self.stack.callback(hcu.stop)
+            watch = RunQueueWatch(hcu.pid).start()
+            self.stack.callback(watch.stop)
         try:
             process.wait_started(params.hcu_wait_s + START_MARGIN_S, hcu.died if hcu else lambda: None)
         except BenchStartError as exc:
             pytest.fail(f"scenario {scenario}: {exc} (HCU log: {out / 'hcu.log'})", pytrace=False)
         view.t0_wall = process.started_wall
-        run = BenchRun(scenario, process, view, hcu, out)
+        run = BenchRun(scenario, process, view, hcu, out, watch)
         self.runs.append(run)
         return run
 
@@ -308,7 +339,7 @@ def bench(hil, request):
     request.node._isg_hil_overrun = None
     reason = overrun or ""
     if overrun:
-        outcome = "overran"
+        outcome = "starved" if overrun.startswith(HCU_STARVED) else "overran"
     elif report is not None and report.skipped:
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
         reason = reason.removeprefix("Skipped: ")
@@ -317,7 +348,7 @@ def bench(hil, request):
         outcome = report.outcome
     else:
         outcome = "error"
-    keep = outcome in ("failed", "overran", "error")
+    keep = outcome in ("failed", "overran", "starved", "error")
     traces = [str(r.trace) for r in harness.runs]
     marker = request.node.get_closest_marker("requirement")
     request.node._isg_hil_result = {       # the protocol below puts it on the teardown report
@@ -345,6 +376,7 @@ def _bench_limits(config) -> dict:
         except ValueError:
             limits = {}
         config.stash[LIMITS_KEY] = {"max_stall_hcu_cycles": float(limits.get("max_stall_hcu_cycles", 2.0)),
+                                    "max_hcu_wait_hcu_cycles": float(limits.get("max_hcu_wait_hcu_cycles", 2.0)),
                                     "attempts": int(limits.get("attempts", 3))}
     return config.stash[LIMITS_KEY]
 
@@ -359,8 +391,25 @@ def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu
                 worst = (late_ms, t_from, scenario)
     if worst is None:
         return None
-    return (f"{INCONCLUSIVE}the bench overran by {worst[0]:.1f} ms at t = {worst[1]:.2f} s of scenario {worst[2]} "
+    return (f"{BENCH_OVERRAN} by {worst[0]:.1f} ms at t = {worst[1]:.2f} s of scenario {worst[2]} "
             f"(limit {limit_ms:.1f} ms: {max_stall_hcu_cycles:g} HCU cycle(s) at time scale {time_scale:g})")
+
+
+def hcu_starved(waits, time_scale: float, max_wait_hcu_cycles: float, hcu_cycle_s: float = 0.01):
+    """The longest run-queue wait of the HCU under test at or beyond the limit, as one line, or None.
+
+    `waits`: (scenario, [(t_from, t_to, wait_ms), ...]) per run, from `BenchRun.hcu_waits`."""
+    limit_ms = max_wait_hcu_cycles * hcu_cycle_s / time_scale * 1e3
+    worst = None
+    for scenario, episodes in waits:
+        for t_from, t_to, wait_ms in episodes:
+            if wait_ms >= limit_ms and (worst is None or wait_ms > worst[0]):
+                worst = (wait_ms, t_from, scenario)
+    if worst is None:
+        return None
+    return (f"{HCU_STARVED} {worst[0]:.1f} ms for a CPU (runnable, not running) at t = {worst[1]:.2f} s of "
+            f"scenario {worst[2]} (limit {limit_ms:.1f} ms: {max_wait_hcu_cycles:g} HCU cycle(s) at time scale "
+            f"{time_scale:g}; --hcu-priority fifo:10 gives it the bench's class)")
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -392,7 +441,7 @@ def pytest_runtest_protocol(item, nextitem):
         if overrun is not None and report.when == "call":
             # every attempt overran: an error of the bench, not a failure of the HCU
             report.outcome, report.when = "failed", "setup"
-            report.longrepr = f"{overrun}; {attempts} attempt(s), every one overran"
+            report.longrepr = f"{overrun}; {attempts} attempt(s), none clean"
         item.ihook.pytest_runtest_logreport(report=report)
     item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
     return True
@@ -409,8 +458,10 @@ def pytest_runtest_makereport(item, call):
     if harness is None:
         return
     limits = _bench_limits(item.config)
-    overrun = bench_overrun([(r.scenario, r.stop()) for r in harness.runs], harness.hil.time_scale,
-                            limits["max_stall_hcu_cycles"])
+    scale = harness.hil.time_scale
+    overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"])
+               or hcu_starved([(r.scenario, r.hcu_waits()) for r in harness.runs], scale,
+                              limits["max_hcu_wait_hcu_cycles"]))
     if overrun is not None and report.failed:
         report.isg_hil_overrun = overrun            # the protocol above runs the test again
         item._isg_hil_overrun = overrun
@@ -437,9 +488,9 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     table = Table(title="isg-hil harness: HCU requirements")
     for col in ("requirement", "test", "scenario", "result", "tries", "s", "trace kept"):
         table.add_column(col, justify="right" if col in ("s", "tries") else "left", overflow="fold")
-    style = {"passed": "green", "failed": "bold red", "error": "yellow", "overran": "yellow",
+    style = {"passed": "green", "failed": "bold red", "error": "yellow", "overran": "yellow", "starved": "yellow",
              "inconclusive": "yellow", "skipped": "dim"}
-    shown = {"overran": "error: bench overran"}
+    shown = {"overran": "error: bench overran", "starved": "error: HCU starved"}
     for r in results:
         outcome = r["outcome"]
         table.add_row(r["requirement"], r["test"], r["scenarios"],

@@ -1,0 +1,123 @@
+"""How long a process waited for a CPU while it was ready to run (Linux's run-queue wait).
+
+`/proc/PID/task/TID/schedstat` holds three counters per thread: time on a CPU (ns), time spent
+runnable on a run queue without a CPU (ns), and time slices run (the kernel's
+Documentation/scheduler/sched-stats.rst). A thread that sleeps in a `select`, a timer or a blocked
+read does not add to the second counter; one that is ready but finds every core taken does. So a
+gap in an HCU's frames while one of its threads waited on the run queue is the machine's doing, and
+a gap while it slept or computed is the HCU's own.
+
+`RunQueueWatch` samples the counter of every thread of a process and of its descendants (a command
+given as a shell script runs the HCU in a child) and keeps the episodes in which one of them waited:
+runs of samples each with at least `min_wait_ms` of waiting, with the most any one thread waited
+per sample summed over the run.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from pathlib import Path
+
+PROC = Path("/proc")
+
+
+def available(proc: Path = PROC) -> bool:
+    return (proc / "self" / "schedstat").is_file()
+
+
+def run_queue_wait_ns(pid: int, proc: Path = PROC) -> dict[int, int]:
+    """The run-queue wait of each thread of `pid` so far, by thread id (empty once it is gone)."""
+    waits = {}
+    try:
+        tids = os.listdir(proc / str(pid) / "task")
+    except OSError:
+        return waits
+    for tid in tids:
+        try:
+            fields = (proc / str(pid) / "task" / tid / "schedstat").read_text().split()
+            waits[int(tid)] = int(fields[1])
+        except (OSError, IndexError, ValueError):
+            pass
+    return waits
+
+
+def descendants(pid: int, proc: Path = PROC) -> set[int]:
+    """`pid` and every process below it."""
+    parent_of = {}
+    for entry in proc.iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+                parent_of[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    found, frontier = {pid}, [pid]
+    while frontier:
+        parent = frontier.pop()
+        children = [child for child, p in parent_of.items() if p == parent and child not in found]
+        found.update(children)
+        frontier.extend(children)
+    return found
+
+
+class RunQueueWatch:
+    """Samples a process tree's run-queue wait in a thread; `episodes` as (wall_from, wall_to, wait_ms),
+    wall times on `time.time()`'s scale."""
+
+    def __init__(self, pid: int, period_s: float = 0.01, min_wait_ms: float = 1.0, rescan_s: float = 1.0,
+                 proc: Path = PROC, capacity: int = 10_000):
+        self.pid, self.period_s, self.min_wait_ms, self.rescan_s = pid, period_s, min_wait_ms, rescan_s
+        self.proc, self.capacity = proc, capacity
+        self.episodes: list[tuple[float, float, float]] = []
+        self.dropped = 0
+        self.samples = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"runqueue-{pid}", daemon=True)
+
+    def start(self) -> RunQueueWatch:
+        if available(self.proc):
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(1.0)
+
+    def _sample(self, pids: set[int]) -> dict[tuple[int, int], int]:
+        return {(pid, tid): wait for pid in pids for tid, wait in run_queue_wait_ns(pid, self.proc).items()}
+
+    def _run(self) -> None:
+        pids = descendants(self.pid, self.proc)
+        next_scan = time.monotonic() + self.rescan_s
+        last = self._sample(pids)
+        episode = None                                     # [wall_from, wall_to, wait_ms]
+        while not self._stop.wait(self.period_s):
+            if time.monotonic() >= next_scan:
+                pids = descendants(self.pid, self.proc)
+                next_scan = time.monotonic() + self.rescan_s
+            now = self._sample(pids)
+            wall = time.time()
+            self.samples += 1
+            worst_ms = max((wait - last[key] for key, wait in now.items() if key in last), default=0) / 1e6
+            last = now
+            if worst_ms >= self.min_wait_ms:
+                if episode is None:
+                    episode = [wall - self.period_s, wall, 0.0]
+                episode[1] = wall
+                episode[2] += worst_ms
+            elif episode is not None:
+                self._keep(episode)
+                episode = None
+            if not now:                                   # the process tree has ended
+                break
+        if episode is not None:
+            self._keep(episode)
+
+    def _keep(self, episode: list) -> None:
+        if len(self.episodes) < self.capacity:
+            self.episodes.append((episode[0], episode[1], round(episode[2], 3)))
+        else:
+            self.dropped += 1
