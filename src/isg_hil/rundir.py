@@ -32,6 +32,30 @@ def write_run(out: Path, summary: dict, rows: list) -> None:
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
+def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
+    """What a bus run must tell at once: lost peers, the safe state, and whether the bench kept time."""
+    if not bus:
+        return []
+    stalls = bus.get("bench_stalls", [])
+    worst = max(stalls, key=lambda e: e[2], default=None)
+    loop = bus.get("loop", {})
+    rows = [
+        ("time scale", f"{bus['time_scale']:g}x on {bus['interface']}"),
+        ("peer timeouts / safe state", f"{bus['timeouts']} / {bus['safe_state_s']:.2f} s "
+                                       f"in {len(bus.get('safe_state_events', []))} event(s)"),
+        ("E2E errors", str(bus["e2e_errors"])),
+        ("bench stalls (steps >= 1 ms late)",
+         "none" if worst is None else f"{len(stalls)}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"),
+    ]
+    if loop:
+        rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} "
+                                                    f"(worst {loop.get('jitter_us_max', 0) / 1e3:.1f} ms late)"))
+    for name, m in bus.get("memory", {}).get("processes", {}).items():
+        growth = f", {m['growth_pct']:+.1f} % after the first cycle" if "growth_pct" in m else ""
+        rows.append((f"memory: {name}", f"{m['max_MB']:.0f} MB max{growth}"))
+    return rows
+
+
 def print_summary(out: Path, s: dict) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -51,6 +75,7 @@ def print_summary(out: Path, s: dict) -> None:
         ("SoC start -> end", f"{s['soc']['start']:.3f} -> {s['soc']['end']:.3f}"),
         ("fuel", f"{s['fuel']['grams']:.1f} g, {s['fuel']['l_per_100km']:.2f} L/100 km"),
         ("real-time factor", f"{s['realtime_factor']:.0f}x ({s['loop']} model)"),
+        *_bus_rows(s.get("bus")),
     ]:
         table.add_row(name, value)
     Console().print(table)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from contextlib import ExitStack
@@ -17,6 +18,7 @@ from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
+from isg_hil.realtime.memory import MemoryWatch
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
 from isg_hil.run_inputs import prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
@@ -61,10 +63,7 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
                          completed=result.v.size == len(plant.cycle.speed_m_s), bus={**plant.bus_summary(), **extra})
     write_run(out, summary, result.timeseries)
-    if args.no_ui:
-        print(out)
-    else:
-        print_summary(out, summary)
+    print_summary(out, summary)
 
 
 def _plant_session(args, stack: ExitStack, port: int):
@@ -110,10 +109,17 @@ def cmd_run(args) -> int:
         stack.callback(hcu.stop)
         plant.hcu_pid = hcu.pid
         plant.watch = hcu.died
+        pids = {"plant": os.getpid(), "hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
+        memory = MemoryWatch(pids).start()
+        stack.callback(memory.stop)
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
         result = plant.run()
+        memory.stop()
         exit_code = hcu.stop()
-        _finish(args, plant, result, out, {"hcu_command": command, "hcu_exit_code": exit_code})
+        first_cycle_s = plant.cycle.duration_s / args.repeat if args.repeat > 1 else None
+        _finish(args, plant, result, out, {
+            "hcu_command": command, "hcu_exit_code": exit_code, "hcu_priority": str(args.hcu_priority),
+            "memory": memory.summary(plant.started_wall, args.time_scale, first_cycle_s)})
     return 130 if stop else 0
 
 

@@ -28,6 +28,7 @@ from isg_hil.shell.common import ShellError
 class BusHandle:
     config: dict            # what `can.Bus(**config)` opens
     environment: dict       # what a child process needs to join the same bus
+    relay_pid: int | None = None   # the embedded bus server's process, if we started it
 
 
 def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, port: int) -> BusHandle:
@@ -39,7 +40,7 @@ def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, p
         except EmbeddedBusError as exc:
             hint = " (is another plant running? pass --interface/--channel)" if port else ""
             raise ShellError(f"{exc}{hint}") from None
-        return BusHandle(embedded.config, embedded.environment())
+        return BusHandle(embedded.config, embedded.environment(), embedded.process.pid)
     env = {"CAN_INTERFACE": config["interface"]}
     if config.get("channel") is not None:
         env["CAN_CHANNEL"] = str(config["channel"])

@@ -1,0 +1,71 @@
+"""Resident memory of the processes of a bus run (plant, HCU, relay), sampled over the run.
+
+A soak run (`isg-hil run --repeat 5 ...`) must not grow: `summary.json`'s `bus.memory` gives, per
+process, the resident set at the end of the first cycle, the largest one after it and the growth in
+% between them, with the samples on the simulated time axis. Sampled by psutil in a thread of the
+plant process, once per `period_s` of wall time (an RSS read costs tens of microseconds; the
+plant's real-time loop never waits for it).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import psutil
+
+
+class MemoryWatch:
+    def __init__(self, pids: dict[str, int], period_s: float = 1.0):
+        self.pids, self.period_s = dict(pids), period_s
+        self.samples: dict[str, list[tuple[float, int]]] = {name: [] for name in pids}   # (wall, bytes)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="memory-watch", daemon=True)
+
+    def start(self) -> MemoryWatch:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+
+    def _sample(self, processes: dict) -> None:
+        wall = time.time()
+        for name, process in processes.items():
+            try:
+                self.samples[name].append((wall, process.memory_info().rss))
+            except psutil.Error:          # gone (the HCU ended first) or not ours to read
+                pass
+
+    def _run(self) -> None:
+        processes = {}
+        for name, pid in self.pids.items():
+            try:
+                processes[name] = psutil.Process(pid)
+            except psutil.Error:
+                pass
+        self._sample(processes)
+        while not self._stop.wait(self.period_s):
+            self._sample(processes)
+        self._sample(processes)
+
+    def summary(self, started_wall: float | None, time_scale: float, first_cycle_s: float | None) -> dict:
+        """Per process: the samples as [t_s, MB] (simulated time), and with `first_cycle_s` (the end of
+        the first of several cycles) the RSS there, the largest after it and the growth in %."""
+        out = {"period_s": self.period_s, "processes": {}}
+        for name, samples in self.samples.items():
+            if not samples or started_wall is None:
+                continue
+            points = [(round((wall - started_wall) * time_scale, 1), round(rss / 2**20, 2)) for wall, rss in samples]
+            entry = {"samples": points, "max_MB": max(mb for _, mb in points)}
+            if first_cycle_s is not None:
+                at_end = [mb for t, mb in points if t <= first_cycle_s]
+                after = [mb for t, mb in points if t > first_cycle_s]
+                if at_end and after:
+                    entry["first_cycle_MB"] = at_end[-1]
+                    entry["max_after_first_cycle_MB"] = max(after)
+                    entry["growth_pct"] = round(100.0 * (max(after) / at_end[-1] - 1.0), 2)
+            out["processes"][name] = entry
+        return out
