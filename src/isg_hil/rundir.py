@@ -32,6 +32,13 @@ def write_run(out: Path, summary: dict, rows: list) -> None:
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
+def _causes(c: dict) -> str:
+    if not c["events"]:
+        return "none"
+    return (f"{c['after_bench_stall']} after a bench stall, {c['after_hcu_cpu_wait']} after an HCU CPU wait, "
+            f"{c['unexplained']} unexplained (stretches of >= {c['min_stretch_ms']:g} ms)")
+
+
 def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
     """What a bus run must tell at once: lost peers, the safe state, and whether the bench kept time."""
     if not bus:
@@ -43,10 +50,16 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
         ("time scale", f"{bus['time_scale']:g}x on {bus['interface']}"),
         ("peer timeouts / safe state", f"{bus['timeouts']} / {bus['safe_state_s']:.2f} s "
                                        f"in {len(bus.get('safe_state_events', []))} event(s)"),
+        *([("safe-state events: causes", _causes(bus["safe_state_causes"]))] if bus.get("safe_state_causes") else []),
         ("E2E errors", str(bus["e2e_errors"])),
         ("bench stalls (steps >= 1 ms late)",
          "none" if worst is None else f"{len(stalls)}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"),
     ]
+    if "hcu_cpu_waits" in bus:
+        waits = bus["hcu_cpu_waits"]
+        worst = max(waits, key=lambda e: e[2], default=None)
+        rows.append(("HCU waits for a CPU (>= 1 ms)",
+                     "none" if worst is None else f"{len(waits)}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"))
     if loop:
         rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} "
                                                     f"(worst {loop.get('jitter_us_max', 0) / 1e3:.1f} ms late)"))

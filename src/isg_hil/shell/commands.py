@@ -19,11 +19,13 @@ from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
 from isg_hil.realtime.memory import MemoryWatch
+from isg_hil.realtime.schedstat import RunQueueWatch
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
 from isg_hil.run_inputs import prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
+from isg_hil.shell.overruns import explain_safe_states
 from isg_hil.shell.plant import PlantProcess, RealtimeOptions
 from isg_hil.shell.run import HcuProcess, bring_up_bus, hcu_command, join_bus, our_hcu_command
 
@@ -60,10 +62,21 @@ def _say(args, text: str) -> None:
 def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: dict) -> None:
     if getattr(plant, "dashboard", None) is not None:
         plant.dashboard.close()          # before the summary is printed below it
+    bus = {**plant.bus_summary(), **extra}
+    bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"], bus["bench_stalls"],
+                                                   bus.get("hcu_cpu_waits", []), plant.opts.cycle_s, args.time_scale)
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
-                         completed=result.v.size == len(plant.cycle.speed_m_s), bus={**plant.bus_summary(), **extra})
+                         completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
     write_run(out, summary, result.timeseries)
     print_summary(out, summary)
+
+
+def _sim_stretches(episodes, started_wall: float | None, time_scale: float) -> list[list[float]]:
+    """Wall-clock stretches (time.time(), ms) as [t_from, t_to] in simulated s of the run, ms."""
+    if started_wall is None:
+        return []
+    return [[round((a - started_wall) * time_scale, 3), round((b - started_wall) * time_scale, 3), ms]
+            for a, b, ms in episodes if b >= started_wall]
 
 
 def _plant_session(args, stack: ExitStack, port: int):
@@ -112,14 +125,18 @@ def cmd_run(args) -> int:
         pids = {"plant": os.getpid(), "hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
         memory = MemoryWatch(pids).start()
         stack.callback(memory.stop)
+        waits = RunQueueWatch(hcu.pid).start()
+        stack.callback(waits.stop)
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
         result = plant.run()
         memory.stop()
+        waits.stop()
         exit_code = hcu.stop()
         first_cycle_s = plant.cycle.duration_s / args.repeat if args.repeat > 1 else None
         _finish(args, plant, result, out, {
             "hcu_command": command, "hcu_exit_code": exit_code, "hcu_priority": str(args.hcu_priority),
-            "memory": memory.summary(plant.started_wall, args.time_scale, first_cycle_s)})
+            "memory": memory.summary(plant.started_wall, args.time_scale, first_cycle_s),
+            "hcu_cpu_waits": _sim_stretches(waits.episodes, plant.started_wall, args.time_scale)})
     return 130 if stop else 0
 
 

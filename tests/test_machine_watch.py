@@ -1,0 +1,72 @@
+"""What the bench measures of the machine: run-queue waits, memory, scheduling classes, and the
+safe-state events a run's stalls explain."""
+
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from isg_hil.realtime.memory import MemoryWatch
+from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
+from isg_hil.realtime.schedstat import RunQueueWatch, available
+from isg_hil.shell.overruns import explain_safe_states
+from isg_hil.testing.plugin import hcu_starved
+
+needs_schedstat = pytest.mark.skipif(not available() or not hasattr(os, "sched_setaffinity"),
+                                     reason="no /proc/PID/schedstat (Linux only)")
+
+
+@needs_schedstat
+def test_a_process_that_shares_its_cpu_waits_and_one_that_sleeps_does_not():
+    busy = [subprocess.Popen([sys.executable, "-c", "import os\nos.sched_setaffinity(0, {0})\nwhile True: pass"])
+            for _ in range(2)]
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time\ntime.sleep(30)"])
+    try:
+        time.sleep(0.3)                                   # both hogs pinned to CPU 0
+        shared, alone = RunQueueWatch(busy[0].pid).start(), RunQueueWatch(sleeper.pid).start()
+        time.sleep(1.5)
+        shared.stop(), alone.stop()
+    finally:
+        for p in [*busy, sleeper]:
+            p.kill()
+            p.wait()
+    waited = sum(ms for _, _, ms in shared.episodes)
+    assert waited > 300, shared.episodes                   # half of 1.5 s, give or take the scheduler
+    assert sum(ms for _, _, ms in alone.episodes) < 20, alone.episodes
+    assert all(a <= b for a, b, _ in shared.episodes)
+
+
+def test_memory_growth_is_measured_after_the_first_cycle():
+    watch = MemoryWatch({"me": os.getpid()})
+    watch.samples["me"] = [(100.0, 100 * 2**20), (101.0, 100 * 2**20), (102.0, 103 * 2**20), (103.0, 102 * 2**20)]
+    m = watch.summary(started_wall=100.0, time_scale=10.0, first_cycle_s=10.0)["processes"]["me"]
+    assert m["first_cycle_MB"] == 100.0 and m["max_after_first_cycle_MB"] == 103.0 and m["growth_pct"] == 3.0
+    assert "growth_pct" not in watch.summary(100.0, 10.0, None)["processes"]["me"]
+
+
+def test_scheduling_classes_parse_and_refuse_in_one_line():
+    assert parse_scheduling_class("other") == SchedulingClass()
+    assert parse_scheduling_class("FIFO:10") == SchedulingClass("fifo", 10)
+    assert str(parse_scheduling_class("rr:3")) == "rr:3"
+    for bad in ("fifo", "fifo:x", "idle:1", "fifo:-1"):
+        with pytest.raises(SchedulingClassError, match="expected other, fifo:N or rr:N"):
+            parse_scheduling_class(bad)
+    if hasattr(os, "sched_get_priority_max"):
+        with pytest.raises(SchedulingClassError, match="must lie in"):
+            SchedulingClass("fifo", 1000).check_permitted()
+
+
+def test_safe_state_events_are_put_down_to_the_stall_that_preceded_them():
+    stalls = [[10.0, 10.01, 5.0], [50.0, 50.0, 0.5]]       # 5 ms wall at 10x = 5 HCU cycles; 0.5 ms: too short
+    waits = [[80.0, 80.1, 3.0]]
+    events = [[10.05, 10.1], [50.03, 50.04], [80.12, 80.2], [200.0, 200.01]]
+    c = explain_safe_states(events, stalls, waits, 0.01, 10.0)
+    assert c == {"events": 4, "after_bench_stall": 1, "after_hcu_cpu_wait": 1, "unexplained": 2, "min_stretch_ms": 1.0}
+
+
+def test_a_starved_hcu_is_named_only_beyond_the_limit():
+    assert hcu_starved([("s", [(1.0, 1.2, 3.9)])], 5.0, 2.0) is None       # limit 4 ms at 5x
+    line = hcu_starved([("s", [(1.0, 1.2, 3.9)]), ("t", [(2.0, 2.5, 12.5)])], 5.0, 2.0)
+    assert line.startswith("inconclusive: the HCU under test waited 12.5 ms") and "scenario t" in line
