@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from isg_hil.realtime.memory import MemoryWatch
@@ -70,3 +71,33 @@ def test_a_starved_hcu_is_named_only_beyond_the_limit():
     assert hcu_starved([("s", [(1.0, 1.2, 3.9)])], 5.0, 2.0) is None       # limit 4 ms at 5x
     line = hcu_starved([("s", [(1.0, 1.2, 3.9)]), ("t", [(2.0, 2.5, 12.5)])], 5.0, 2.0)
     assert line.startswith("inconclusive: the HCU under test waited 12.5 ms") and "scenario t" in line
+
+
+def test_stream_percentiles_stay_within_a_bin_in_bounded_memory():
+    from isg_hil.realtime.quantiles import StreamQuantiles
+
+    x = np.random.default_rng(1).lognormal(-9, 1.5, 200_000)
+    q = StreamQuantiles(buffer=4096, keep_recent=100)
+    for v in x:
+        q.add(v)
+    assert q.count == x.size and q.max == x.max() and q._buffer.size == 4096
+    for got, want in zip(q.percentiles([50, 99]), np.percentile(x, [50, 99])):
+        assert abs(got / want - 1) < 0.02, (got, want)
+    assert np.array_equal(q.recent(100), x[-100:])
+    exact = StreamQuantiles()
+    for v in x[:1000]:
+        exact.add(v)
+    assert exact.percentiles([50]) == [float(np.percentile(x[:1000], 50))]     # all buffered: exact
+
+
+def test_the_message_book_counts_periods_exactly_without_keeping_every_frame():
+    from isg_hil.shell.common import MessageBook
+
+    book = MessageBook(["A"])
+    t = 0.0
+    for k in range(10_000):
+        t += 0.010 if k % 50 else 0.014                   # 2 % of the periods 14 ms
+        book.on_sent("A", round(t, 3))
+    s = book.summary()["A"]
+    assert s["sent"] == 10_000 and s["period_ms_median"] == 10.0 and s["period_ms_p99"] == 14.0
+    assert len(book.recent["A"]) == 21 and len(book.periods_us["A"]) <= 3

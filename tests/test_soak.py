@@ -25,12 +25,12 @@ SOC_AS_OFFLINE = 0.01          # end SoC on the bus vs offline: the bus run's ti
 
 
 def traced_frames(trace: Path) -> Counter:
-    """Frames per arbitration id in a candump -L trace (`(t) can0 1A0#0011...`)."""
+    """Frames per arbitration id in a candump -L trace (`(t) can0 1A0#0011... [T|R]`)."""
     counts = Counter()
     with trace.open() as f:
         for line in f:
             parts = line.split()
-            if len(parts) == 3 and "#" in parts[2]:
+            if len(parts) >= 3 and "#" in parts[2]:
                 counts[int(parts[2].split("#", 1)[0], 16)] += 1
     return counts
 

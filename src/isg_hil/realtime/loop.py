@@ -17,7 +17,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-import numpy as np
+from isg_hil.realtime.quantiles import StreamQuantiles
 
 PR_SET_TIMERSLACK = 29
 SPIN_SHARE = 0.1      # never spin more than this share of the period: the CPU is shared with the peers
@@ -104,8 +104,7 @@ class DeadlineClock:
         self.spin = min(spin_s, SPIN_SHARE * period_s)
         self.t0 = 0.0
         self.n = 0
-        self._lateness = np.empty(capacity)
-        self._count = 0
+        self.lateness = StreamQuantiles(capacity, keep_recent=capacity // 4)
         self.misses = 0
         self.features = ["absolute deadlines", "sleep then spin"]
 
@@ -138,14 +137,11 @@ class DeadlineClock:
     def _record(self, late: float) -> None:
         if late >= self.period:
             self.misses += 1
-        if self._count == len(self._lateness):
-            self._lateness = np.concatenate([self._lateness, np.empty(len(self._lateness))])
-        self._lateness[self._count] = late
-        self._count += 1
+        self.lateness.add(late)
 
     def stats(self) -> LoopStats:
-        late = self._lateness[:self._count] * 1e6
-        if late.size == 0:
+        late = self.lateness
+        if late.count == 0:
             return LoopStats(0, 0, 0.0, 0.0, 0.0, self.features)
-        p50, p99 = np.percentile(late, [50, 99])
-        return LoopStats(int(late.size), self.misses, float(p50), float(p99), float(late.max()), self.features)
+        p50, p99 = late.percentiles([50, 99])
+        return LoopStats(late.count, self.misses, p50 * 1e6, p99 * 1e6, late.max * 1e6, self.features)

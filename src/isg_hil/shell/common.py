@@ -5,9 +5,12 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from collections import Counter, deque
 
 import can
 import numpy as np
+
+from isg_hil.realtime.quantiles import StreamQuantiles
 
 
 class ShellError(RuntimeError):
@@ -41,39 +44,58 @@ def frame(frame_id: int, payload: bytes) -> can.Message:
     return can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False, is_rx=False, timestamp=time.time())
 
 
+def _percentiles_ms(counts_us: Counter, qs) -> list[float]:
+    """Percentiles (nearest sample below) of periods counted per microsecond, in ms."""
+    values, counts = zip(*sorted(counts_us.items()))
+    cumulative = np.cumsum(counts)
+    return [values[int(np.searchsorted(cumulative, q * (cumulative[-1] - 1), side="right"))] / 1e3 for q in qs]
+
+
 class MessageBook:
-    """Per message: frames sent and received, and their times (simulated seconds)."""
+    """Per message: frames sent and received, and their periods (simulated time), in bounded memory:
+    the periods are multiples of the plant step, so a count per period (in us) holds them exactly."""
+
+    RECENT = 21                          # the dashboard's period: the median of the last 20
 
     def __init__(self, names):
         self.sent = dict.fromkeys(names, 0)
         self.received = dict.fromkeys(names, 0)
-        self.times: dict[str, list[float]] = {n: [] for n in names}
+        self.last: dict[str, float | None] = dict.fromkeys(names)
+        self.periods_us: dict[str, Counter] = {n: Counter() for n in names}
+        self.recent: dict[str, deque] = {n: deque(maxlen=self.RECENT) for n in names}
         self.unknown_frames = 0
-        self.latency_s: list[float] = []     # wall time from the sender's timestamp to our receive
+        self.latency = StreamQuantiles()     # wall time from the sender's timestamp to our receive
 
     def on_latency(self, seconds: float) -> None:
-        self.latency_s.append(seconds)
+        self.latency.add(max(seconds, 0.0))
 
     def latency_summary(self) -> dict:
-        if not self.latency_s:
+        if not self.latency.count:
             return {"p50": None, "p99": None, "max": None}
-        lat = np.array(self.latency_s) * 1e6
-        p50, p99 = np.percentile(lat, [50, 99])
-        return {"p50": round(float(p50), 1), "p99": round(float(p99), 1), "max": round(float(lat.max()), 1)}
+        p50, p99 = self.latency.percentiles([50, 99])
+        return {"p50": round(p50 * 1e6, 1), "p99": round(p99 * 1e6, 1), "max": round(self.latency.max * 1e6, 1)}
+
+    def _seen(self, name: str, t: float) -> None:
+        last = self.last[name]
+        if last is not None:
+            self.periods_us[name][round((t - last) * 1e6)] += 1
+        self.last[name] = t
+        self.recent[name].append(t)
 
     def on_sent(self, name: str, t: float) -> None:
         self.sent[name] += 1
-        self.times[name].append(t)
+        self._seen(name, t)
 
     def on_received(self, name: str, t: float) -> None:
         self.received[name] += 1
-        self.times[name].append(t)
+        self._seen(name, t)
 
     def summary(self) -> dict:
         out = {}
         for name in self.sent:
-            periods = np.diff(np.array(self.times[name])) * 1000.0
+            median = p99 = None
+            if self.periods_us[name]:
+                median, p99 = (round(p, 3) for p in _percentiles_ms(self.periods_us[name], (0.5, 0.99)))
             out[name] = {"sent": self.sent[name], "received": self.received[name],
-                         "period_ms_median": round(float(np.median(periods)), 3) if periods.size else None,
-                         "period_ms_p99": round(float(np.percentile(periods, 99)), 3) if periods.size else None}
+                         "period_ms_median": median, "period_ms_p99": p99}
         return out

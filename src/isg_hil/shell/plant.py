@@ -230,7 +230,8 @@ class PlantProcess:
         n = len(self.cycle.speed_m_s)
         speed, gears, clutch_open, gear_change = sim.cycle_arrays(self.cycle)
         log, rows = sim.log_arrays(n, opts)
-        self.clock = clock = DeadlineClock(opts.dt / self.realtime.time_scale, self.realtime.spin_s, capacity=n * steps)
+        log.fill(0.0), rows.fill(0.0)     # touched now: no page faults in the loop, the run's memory fixed up front
+        self.clock = clock = DeadlineClock(opts.dt / self.realtime.time_scale, self.realtime.spin_s, capacity=max(1 << 16, int(4 * self.realtime.time_scale / opts.dt)))
         clock.features = try_realtime_priority()
         if self.realtime.time_scale > SCALE_HELD_WITHOUT_FIFO and not sched_fifo_in_effect(clock.features):
             print(f"isg-hil: warning: time scale {self.realtime.time_scale:g} without SCHED_FIFO "
@@ -293,11 +294,11 @@ class PlantProcess:
             self._band = tolerance_band(self.cycle.speed_m_s * 3.6, self.opts.cycle_s)
         st = self.state
         clock = self.clock
-        recent = clock._lateness[max(0, clock._count - int(1.0 / clock.period)):clock._count] * 1e6
+        recent = clock.lateness.recent(int(1.0 / clock.period)) * 1e6
         messages = {}
         supervisors = {x.codec.name: x for x in self.supervisors}
         for codec in self.commands + self.status_codecs:
-            times = self.book.times[codec.name][-21:]
+            times = self.book.recent[codec.name]
             period = float(np.median(np.diff(times))) * 1000.0 if len(times) > 2 else None
             sup = supervisors.get(codec.name)
             messages[codec.name] = {"period_ms": period, "cycle_ms": codec.cycle_s * 1000.0,
@@ -315,7 +316,7 @@ class PlantProcess:
             "isg_Nm": float(st["act_isg_torque"]), "soc": float(st["soc"]),
             "fuel_g": float(st["fuel_kg"]) * 1000.0, "distance_km": float(st["distance_m"]) / 1000.0, "messages": messages,
             "jitter_us_p99": float(np.percentile(recent, 99)) if recent.size else 0.0,
-            "jitter_us_max": float(clock._lateness[:clock._count].max() * 1e6) if clock._count else 0.0,
+            "jitter_us_max": clock.lateness.max * 1e6,
             "deadline_misses": clock.misses, "safe_state_s": self.safe_state_s, "in_safe_state": self.in_safe_state,
         }
 
