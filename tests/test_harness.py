@@ -5,6 +5,7 @@ Each case runs the harness test of that requirement (`pytest harness/...`) again
 requirement, that the JUnit report says so and that the failing test's trace was kept.
 """
 
+import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -14,7 +15,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
-SCALE = "5"       # time scale of these nested harness runs (CI runs the harness itself at 5x; 8x measured to pass)
+# time scale of these nested harness runs (CI runs the harness itself at 5x; 8x measured to pass);
+# ISG_HIL_NESTED_TIME_SCALE=1 runs them at real time (harness/README.md quotes such a run)
+SCALE = os.environ.get("ISG_HIL_NESTED_TIME_SCALE", "5")
 
 CASES = {
     "ignore_soc_window": ("harness/test_soc.py::test_soc_stays_inside_its_window[soc_low]", "REQ-SOC-1", "SoC fell to"),

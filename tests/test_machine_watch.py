@@ -101,3 +101,10 @@ def test_the_message_book_counts_periods_exactly_without_keeping_every_frame():
     s = book.summary()["A"]
     assert s["sent"] == 10_000 and s["period_ms_median"] == 10.0 and s["period_ms_p99"] == 14.0
     assert len(book.recent["A"]) == 21 and len(book.periods_us["A"]) <= 3
+
+
+def test_memory_after_the_run_is_not_counted_as_growth():
+    watch = MemoryWatch({"me": os.getpid()})
+    watch.samples["me"] = [(100.0, 100 * 2**20), (101.0, 100 * 2**20), (102.0, 101 * 2**20), (103.5, 150 * 2**20)]
+    m = watch.summary(100.0, 10.0, 10.0, end_wall=103.0)["processes"]["me"]
+    assert m["growth_pct"] == 1.0 and m["after_run_MB"] == 150.0 and m["max_MB"] == 101.0

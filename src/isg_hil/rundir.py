@@ -53,13 +53,14 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
         *([("safe-state events: causes", _causes(bus["safe_state_causes"]))] if bus.get("safe_state_causes") else []),
         ("E2E errors", str(bus["e2e_errors"])),
         ("bench stalls (steps >= 1 ms late)",
-         "none" if worst is None else f"{len(stalls)}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"),
+         "none" if worst is None else f"{len(stalls) + bus.get('bench_stalls_dropped', 0)}, "
+                                      f"worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"),
     ]
-    if "hcu_cpu_waits" in bus:
-        waits = bus["hcu_cpu_waits"]
-        worst = max(waits, key=lambda e: e[2], default=None)
-        rows.append(("HCU waits for a CPU (>= 1 ms)",
-                     "none" if worst is None else f"{len(waits)}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"))
+    for key, who in (("hcu_cpu_waits", "HCU"), ("relay_cpu_waits", "relay")):
+        if key in bus:
+            worst = max(bus[key], key=lambda e: e[2], default=None)
+            rows.append((f"{who} waits for a CPU (>= 1 ms)", "none" if worst is None else
+                         f"{len(bus[key])}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"))
     if loop:
         rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} "
                                                     f"(worst {loop.get('jitter_us_max', 0) / 1e3:.1f} ms late)"))

@@ -51,15 +51,21 @@ class MemoryWatch:
             self._sample(processes)
         self._sample(processes)
 
-    def summary(self, started_wall: float | None, time_scale: float, first_cycle_s: float | None) -> dict:
-        """Per process: the samples as [t_s, MB] (simulated time), and with `first_cycle_s` (the end of
-        the first of several cycles) the RSS there, the largest after it and the growth in %."""
+    def summary(self, started_wall: float | None, time_scale: float, first_cycle_s: float | None,
+                end_wall: float | None = None) -> dict:
+        """Per process: the samples of the run as [t_s, MB] (simulated time), and with `first_cycle_s`
+        (the end of the first of several cycles) the RSS there, the largest after it and the growth
+        in %. Samples after `end_wall` (the plant assembling its results) are not the run's: the
+        last of them is given as `after_run_MB`."""
         out = {"period_s": self.period_s, "processes": {}}
         for name, samples in self.samples.items():
             if not samples or started_wall is None:
                 continue
-            points = [(round((wall - started_wall) * time_scale, 1), round(rss / 2**20, 2)) for wall, rss in samples]
+            during = [(w, rss) for w, rss in samples if end_wall is None or w <= end_wall] or samples[:1]
+            points = [(round((wall - started_wall) * time_scale, 1), round(rss / 2**20, 2)) for wall, rss in during]
             entry = {"samples": points, "max_MB": max(mb for _, mb in points)}
+            if len(during) < len(samples):
+                entry["after_run_MB"] = round(samples[-1][1] / 2**20, 2)
             if first_cycle_s is not None:
                 at_end = [mb for t, mb in points if t <= first_cycle_s]
                 after = [mb for t, mb in points if t > first_cycle_s]

@@ -63,7 +63,8 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     if getattr(plant, "dashboard", None) is not None:
         plant.dashboard.close()          # before the summary is printed below it
     bus = {**plant.bus_summary(), **extra}
-    bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"], bus["bench_stalls"],
+    bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"],
+                                                   bus["bench_stalls"] + bus.get("relay_cpu_waits", []),
                                                    bus.get("hcu_cpu_waits", []), plant.opts.cycle_s, args.time_scale)
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
                          completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
@@ -72,11 +73,12 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
 
 
 def _sim_stretches(episodes, started_wall: float | None, time_scale: float) -> list[list[float]]:
-    """Wall-clock stretches (time.time(), ms) as [t_from, t_to] in simulated s of the run, ms."""
+    """Wall-clock stretches (time.time(), ms) as [t_from, t_to] in simulated s of the run, ms; those
+    that began before the run (a process starting up beside the others) are not the run's."""
     if started_wall is None:
         return []
     return [[round((a - started_wall) * time_scale, 3), round((b - started_wall) * time_scale, 3), ms]
-            for a, b, ms in episodes if b >= started_wall]
+            for a, b, ms in episodes if a >= started_wall]
 
 
 def _plant_session(args, stack: ExitStack, port: int):
@@ -125,18 +127,23 @@ def cmd_run(args) -> int:
         pids = {"plant": os.getpid(), "hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
         memory = MemoryWatch(pids).start()
         stack.callback(memory.stop)
-        waits = RunQueueWatch(hcu.pid).start()
-        stack.callback(waits.stop)
+        waits = {"hcu_cpu_waits": RunQueueWatch(hcu.pid).start()}
+        if handle.relay_pid:
+            waits["relay_cpu_waits"] = RunQueueWatch(handle.relay_pid).start()
+        for watch in waits.values():
+            stack.callback(watch.stop)
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
         result = plant.run()
+        run_end_wall = time.time()
         memory.stop()
-        waits.stop()
+        for watch in waits.values():
+            watch.stop()
         exit_code = hcu.stop()
         first_cycle_s = plant.cycle.duration_s / args.repeat if args.repeat > 1 else None
         _finish(args, plant, result, out, {
             "hcu_command": command, "hcu_exit_code": exit_code, "hcu_priority": str(args.hcu_priority),
-            "memory": memory.summary(plant.started_wall, args.time_scale, first_cycle_s),
-            "hcu_cpu_waits": _sim_stretches(waits.episodes, plant.started_wall, args.time_scale)})
+            "memory": memory.summary(plant.started_wall, args.time_scale, first_cycle_s, run_end_wall),
+            **{name: _sim_stretches(w.episodes, plant.started_wall, args.time_scale) for name, w in waits.items()}})
     return 130 if stop else 0
 
 

@@ -250,7 +250,7 @@ class BenchRun:
         if self.watch is None or self.process.started_wall is None:
             return []
         sim = self.process.sim_time
-        return [(sim(a), sim(b), ms) for a, b, ms in self.watch.episodes if sim(b) >= 0]
+        return [(sim(a), sim(b), ms) for a, b, ms in self.watch.episodes if sim(a) >= 0]   # not its start-up
 
 
 class HarnessBench:
