@@ -502,3 +502,19 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     for r in results:
         if r["reason"]:
             terminalreporter.write_line(f"{r['test']}: {r['reason']}")
+    terminalreporter.write_line(verdict_counts(results))
+
+
+def verdict_counts(results: list[dict]) -> str:
+    """One line for the report: the verdicts and how many attempts they took."""
+    counts = {}
+    for r in results:
+        counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1
+    attempts = sum(r["attempts"] for r in results)
+    reruns = sum(r["attempts"] - 1 for r in results)
+    shown = ", ".join(f"{counts.get(k, 0)} {name}" for k, name in (
+        ("passed", "passed"), ("failed", "failed"), ("inconclusive", "inconclusive"),
+        ("overran", "error (bench overran)"), ("starved", "error (HCU starved)")))
+    other = sum(v for k, v in counts.items() if k not in ("passed", "failed", "inconclusive", "overran", "starved"))
+    return (f"isg-hil harness: {len(results)} tests: {shown}" + (f", {other} other" if other else "")
+            + f"; {attempts} attempts ({reruns} re-run after a bench overrun or a starved HCU)")
