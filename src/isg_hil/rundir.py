@@ -35,8 +35,10 @@ def write_run(out: Path, summary: dict, rows: list) -> None:
 def _causes(c: dict) -> str:
     if not c["events"]:
         return "none"
-    return (f"{c['after_bench_stall']} after a bench stall, {c['after_hcu_cpu_wait']} after an HCU CPU wait, "
-            f"{c['unexplained']} unexplained (stretches of >= {c['min_stretch_ms']:g} ms)")
+    chance = f"; by chance {c['by_chance_pct']:g} %" if "by_chance_pct" in c else ""
+    return (f"{c['after_plant_stall']} after a plant stall, {c['after_relay_cpu_wait']} after a relay CPU wait, "
+            f"{c['after_hcu_cpu_wait']} after an HCU CPU wait, {c['unexplained']} unexplained "
+            f"(stretches >= {c['min_stretch_ms']:g} ms{chance})")
 
 
 def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
@@ -59,7 +61,7 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
     for key, who in (("hcu_cpu_waits", "HCU"), ("relay_cpu_waits", "relay")):
         if key in bus:
             worst = max(bus[key], key=lambda e: e[2], default=None)
-            rows.append((f"{who} waits for a CPU (>= 1 ms)", "none" if worst is None else
+            rows.append((f"{who} CPU waits (runnable, no core)", "none" if worst is None else
                          f"{len(bus[key])}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"))
     if loop:
         rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} "

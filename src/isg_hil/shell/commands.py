@@ -63,9 +63,10 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     if getattr(plant, "dashboard", None) is not None:
         plant.dashboard.close()          # before the summary is printed below it
     bus = {**plant.bus_summary(), **extra}
-    bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"],
-                                                   bus["bench_stalls"] + bus.get("relay_cpu_waits", []),
-                                                   bus.get("hcu_cpu_waits", []), plant.opts.cycle_s, args.time_scale)
+    bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"], bus["bench_stalls"],
+                                                   bus.get("relay_cpu_waits", []), bus.get("hcu_cpu_waits", []),
+                                                   plant.opts.cycle_s, args.time_scale,
+                                                   float(result.v.size) * plant.opts.cycle_s)
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
                          completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
     write_run(out, summary, result.timeseries)
@@ -127,9 +128,13 @@ def cmd_run(args) -> int:
         pids = {"plant": os.getpid(), "hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
         memory = MemoryWatch(pids).start()
         stack.callback(memory.stop)
-        waits = {"hcu_cpu_waits": RunQueueWatch(hcu.pid).start()}
+        # a sample counts when a thread waited two HCU cycles of wall time in it (at most half a sample):
+        # a shorter wait cannot starve a receiver, and a loaded host gives every process short ones
+        period_s = 0.01
+        min_wait_ms = min(2.0 * plant.opts.cycle_s / args.time_scale, 0.5 * period_s) * 1e3
+        waits = {"hcu_cpu_waits": RunQueueWatch(hcu.pid, period_s, min_wait_ms).start()}
         if handle.relay_pid:
-            waits["relay_cpu_waits"] = RunQueueWatch(handle.relay_pid).start()
+            waits["relay_cpu_waits"] = RunQueueWatch(handle.relay_pid, period_s, min_wait_ms).start()
         for watch in waits.values():
             stack.callback(watch.stop)
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")

@@ -59,7 +59,7 @@ class StallLog:
     as [first step's simulated time, last step's, worst lateness in wall ms]. A harness verdict over
     a window that holds a long one is not a verdict on the HCU (`testing/plugin.py`)."""
 
-    def __init__(self, step_s: float, limit: int = 10_000):
+    def __init__(self, step_s: float, limit: int = 50_000):
         self.step_s, self.limit = step_s, limit
         self.episodes: list[list[float]] = []
         self.dropped = 0
