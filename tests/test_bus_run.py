@@ -83,8 +83,11 @@ def test_run_uses_two_processes_and_writes_summary_and_trace(bus_run):
     assert bus["interface"] == "embedded" and bus["channel"].startswith("127.0.0.1:")
     assert bus["time_scale"] == SCALE and summary["completed"]
     assert bus["loop"]["steps"] == 200_001 - 1 + 10                      # every plant step of 0..200 s ran
-    for key in ("e2e_errors", "timeouts", "safe_state_s"):
+    for key in ("e2e_errors", "timeouts", "safe_state_s", "hcu_cpu_waits", "relay_cpu_waits", "safe_state_causes"):
         assert key in bus
+    memory = bus["memory"]["processes"]                                  # from the watcher process
+    assert set(memory) == {"plant", "hcu", "relay"} and all(m["max_MB"] > 10 for m in memory.values()), memory
+    assert not (out / "watch.json").exists()
     assert trace.stat().st_size > 0
 
 

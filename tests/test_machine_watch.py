@@ -112,3 +112,12 @@ def test_memory_after_the_run_is_not_counted_as_growth():
     watch.samples["me"] = [(100.0, 100 * 2**20), (101.0, 100 * 2**20), (102.0, 101 * 2**20), (103.5, 150 * 2**20)]
     m = watch.summary(100.0, 10.0, 10.0, end_wall=103.0)["processes"]["me"]
     assert m["growth_pct"] == 1.0 and m["after_run_MB"] == 150.0 and m["max_MB"] == 101.0
+
+
+def test_a_relay_that_waited_for_a_cpu_is_a_bench_overrun():
+    from isg_hil.testing.plugin import bench_overrun
+
+    clean = [("s", {"bus": {"bench_stalls": [[1.0, 1.0, 3.0]]}})]
+    assert bench_overrun(clean, 5.0, 2.0) is None                                  # 3 ms < 4 ms at 5x
+    line = bench_overrun(clean, 5.0, 2.0, relay_waits=[("s", [(2.0, 2.1, 6.5)])])
+    assert line.startswith("inconclusive: the bench overran by 6.5 ms at t = 2.00 s") and "relay" in line

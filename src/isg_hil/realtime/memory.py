@@ -2,9 +2,8 @@
 
 A soak run (`isg-hil run --repeat 5 ...`) must not grow: `summary.json`'s `bus.memory` gives, per
 process, the resident set at the end of the first cycle, the largest one after it and the growth in
-% between them, with the samples on the simulated time axis. Sampled by psutil in a thread of the
-plant process, once per `period_s` of wall time (an RSS read costs tens of microseconds; the
-plant's real-time loop never waits for it).
+% between them, with the samples on the simulated time axis. Sampled by psutil once per `period_s`
+of wall time, in the watcher process (`realtime.watch`), not in the plant's.
 """
 
 from __future__ import annotations
@@ -14,9 +13,11 @@ import time
 
 import psutil
 
+PERIOD_S = 1.0
+
 
 class MemoryWatch:
-    def __init__(self, pids: dict[str, int], period_s: float = 1.0):
+    def __init__(self, pids: dict[str, int], period_s: float = PERIOD_S):
         self.pids, self.period_s = dict(pids), period_s
         self.samples: dict[str, list[tuple[float, int]]] = {name: [] for name in pids}   # (wall, bytes)
         self._stop = threading.Event()
@@ -53,25 +54,30 @@ class MemoryWatch:
 
     def summary(self, started_wall: float | None, time_scale: float, first_cycle_s: float | None,
                 end_wall: float | None = None) -> dict:
-        """Per process: the samples of the run as [t_s, MB] (simulated time), and with `first_cycle_s`
-        (the end of the first of several cycles) the RSS there, the largest after it and the growth
-        in %. Samples after `end_wall` (the plant assembling its results) are not the run's: the
-        last of them is given as `after_run_MB`."""
-        out = {"period_s": self.period_s, "processes": {}}
-        for name, samples in self.samples.items():
-            if not samples or started_wall is None:
-                continue
-            during = [(w, rss) for w, rss in samples if end_wall is None or w <= end_wall] or samples[:1]
-            points = [(round((wall - started_wall) * time_scale, 1), round(rss / 2**20, 2)) for wall, rss in during]
-            entry = {"samples": points, "max_MB": max(mb for _, mb in points)}
-            if len(during) < len(samples):
-                entry["after_run_MB"] = round(samples[-1][1] / 2**20, 2)
-            if first_cycle_s is not None:
-                at_end = [mb for t, mb in points if t <= first_cycle_s]
-                after = [mb for t, mb in points if t > first_cycle_s]
-                if at_end and after:
-                    entry["first_cycle_MB"] = at_end[-1]
-                    entry["max_after_first_cycle_MB"] = max(after)
-                    entry["growth_pct"] = round(100.0 * (max(after) / at_end[-1] - 1.0), 2)
-            out["processes"][name] = entry
-        return out
+        return memory_summary(self.samples, self.period_s, started_wall, time_scale, first_cycle_s, end_wall)
+
+
+def memory_summary(samples_by_name: dict, period_s: float, started_wall: float | None, time_scale: float,
+                   first_cycle_s: float | None, end_wall: float | None = None) -> dict:
+    """Per process: the samples of the run as [t_s, MB] (simulated time), and with `first_cycle_s`
+    (the end of the first of several cycles) the RSS there, the largest after it and the growth
+    in %. Samples after `end_wall` (the plant assembling its results) are not the run's: the
+    last of them is given as `after_run_MB`."""
+    out = {"period_s": period_s, "processes": {}}
+    for name, samples in samples_by_name.items():
+        if not samples or started_wall is None:
+            continue
+        during = [(w, rss) for w, rss in samples if end_wall is None or w <= end_wall] or samples[:1]
+        points = [(round((wall - started_wall) * time_scale, 1), round(rss / 2**20, 2)) for wall, rss in during]
+        entry = {"samples": points, "max_MB": max(mb for _, mb in points)}
+        if len(during) < len(samples):
+            entry["after_run_MB"] = round(samples[-1][1] / 2**20, 2)
+        if first_cycle_s is not None:
+            at_end = [mb for t, mb in points if t <= first_cycle_s]
+            after = [mb for t, mb in points if t > first_cycle_s]
+            if at_end and after:
+                entry["first_cycle_MB"] = at_end[-1]
+                entry["max_after_first_cycle_MB"] = max(after)
+                entry["growth_pct"] = round(100.0 * (max(after) / at_end[-1] - 1.0), 2)
+        out["processes"][name] = entry
+    return out

@@ -18,8 +18,9 @@ from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
-from isg_hil.realtime.memory import MemoryWatch
-from isg_hil.realtime.schedstat import RunQueueWatch
+from isg_hil.realtime.memory import PERIOD_S as MEMORY_PERIOD_S
+from isg_hil.realtime.memory import memory_summary
+from isg_hil.realtime.watch import WatchProcess
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
 from isg_hil.run_inputs import prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
@@ -125,30 +126,25 @@ def cmd_run(args) -> int:
         stack.callback(hcu.stop)
         plant.hcu_pid = hcu.pid
         plant.watch = hcu.died
-        pids = {"plant": os.getpid(), "hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
-        memory = MemoryWatch(pids).start()
-        stack.callback(memory.stop)
+        waited = {"hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
         # a sample counts when a thread waited two HCU cycles of wall time in it (at most half a sample):
         # a shorter wait cannot starve a receiver, and a loaded host gives every process short ones
         period_s = 0.01
         min_wait_ms = min(2.0 * plant.opts.cycle_s / args.time_scale, 0.5 * period_s) * 1e3
-        waits = {"hcu_cpu_waits": RunQueueWatch(hcu.pid, period_s, min_wait_ms).start()}
-        if handle.relay_pid:
-            waits["relay_cpu_waits"] = RunQueueWatch(handle.relay_pid, period_s, min_wait_ms).start()
-        for watch in waits.values():
-            stack.callback(watch.stop)
+        watcher = WatchProcess(out / "watch.json", waited, {"plant": os.getpid(), **waited}, period_s, min_wait_ms)
+        stack.callback(watcher.stop)
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
         result = plant.run()
         run_end_wall = time.time()
-        memory.stop()
-        for watch in waits.values():
-            watch.stop()
+        seen = watcher.stop()
         exit_code = hcu.stop()
         first_cycle_s = plant.cycle.duration_s / args.repeat if args.repeat > 1 else None
         _finish(args, plant, result, out, {
             "hcu_command": command, "hcu_exit_code": exit_code, "hcu_priority": str(args.hcu_priority),
-            "memory": memory.summary(plant.started_wall, args.time_scale, first_cycle_s, run_end_wall),
-            **{name: _sim_stretches(w.episodes, plant.started_wall, args.time_scale) for name, w in waits.items()}})
+            "memory": memory_summary(seen.get("memory", {}), MEMORY_PERIOD_S, plant.started_wall, args.time_scale,
+                                     first_cycle_s, run_end_wall),
+            **{f"{name}_cpu_waits": _sim_stretches(episodes, plant.started_wall, args.time_scale)
+               for name, episodes in seen.get("waits", {}).items()}})
     return 130 if stop else 0
 
 

@@ -129,6 +129,7 @@ class HilSession:
     time_scale: float
     scheduling: object                   # the HCU's scheduling class (realtime.schedclass)
     stack: ExitStack = field(default_factory=ExitStack)
+    relay_watch: object = None           # the embedded bus relay's run-queue wait (realtime.schedstat)
 
     def option(self, name):
         return self.config.getoption(name)
@@ -181,6 +182,12 @@ def hil(pytestconfig):
         pytest.exit(f"isg-hil harness: {exc}", returncode=4)
     session = HilSession(pytestconfig, handle.config, handle.environment, describe(handle.config), contract,
                          scenarios, opt("time_scale"), scheduling, stack)
+    if handle.relay_pid:                       # the relay is part of the bench: its CPU waits are the bench's
+        from isg_hil.realtime.schedstat import RunQueueWatch
+
+        session.relay_watch = RunQueueWatch(handle.relay_pid, WAIT_SAMPLE_S,
+                                            _wait_counted_ms(pytestconfig, opt("time_scale"), "max_stall_hcu_cycles")).start()
+        stack.callback(session.relay_watch.stop)
     yield session
     stack.close()
 
@@ -247,10 +254,17 @@ class BenchRun:
 
     def hcu_waits(self) -> list[tuple[float, float, float]]:
         """The HCU's run-queue waits during the scenario: (t_from, t_to) in simulated s, wait in ms."""
-        if self.watch is None or self.process.started_wall is None:
+        return self._during(self.watch)
+
+    def relay_waits(self, relay_watch) -> list[tuple[float, float, float]]:
+        """The same for the embedded bus relay (shared by the session's scenarios)."""
+        return self._during(relay_watch)
+
+    def _during(self, watch) -> list[tuple[float, float, float]]:
+        if watch is None or self.process.started_wall is None:
             return []
-        sim = self.process.sim_time
-        return [(sim(a), sim(b), ms) for a, b, ms in self.watch.episodes if sim(a) >= 0]   # not its start-up
+        sim, end = self.process.sim_time, self.process.params.scenario.duration_s
+        return [(sim(a), sim(b), ms) for a, b, ms in list(watch.episodes) if 0 <= sim(a) <= end]   # not start-up
 
 
 class HarnessBench:
@@ -293,7 +307,8 @@ class HarnessBench:
             hcu = HcuProcess(command, {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale)}, out / "hcu.log",
                              hil.scheduling)
             self.stack.callback(hcu.stop)
-            watch = RunQueueWatch(hcu.pid).start()
+            watch = RunQueueWatch(hcu.pid, WAIT_SAMPLE_S,
+                                  _wait_counted_ms(hil.config, scale, "max_hcu_wait_hcu_cycles")).start()
             self.stack.callback(watch.stop)
         try:
             process.wait_started(params.hcu_wait_s + START_MARGIN_S, hcu.died if hcu else lambda: None)
@@ -381,17 +396,35 @@ def _bench_limits(config) -> dict:
     return config.stash[LIMITS_KEY]
 
 
-def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float = 0.01):
-    """The worst bench stall of these runs at or beyond the limit, as one line, or None."""
+WAIT_SAMPLE_S = 0.01        # run-queue wait sampled every 10 ms of wall time
+
+
+def _wait_counted_ms(config, time_scale: float, key: str, hcu_cycle_s: float = 0.01) -> float:
+    """The wait within one sample from which it counts: the limit itself, or half a sample if the
+    limit is longer (it is then reached over consecutive samples). A loaded host gives every process
+    short waits; summed over long stretches they would void real failures."""
+    limit_ms = _bench_limits(config)[key] * hcu_cycle_s / time_scale * 1e3
+    return min(limit_ms, 0.5 * WAIT_SAMPLE_S * 1e3)
+
+
+def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float = 0.01,
+                  relay_waits=()):
+    """The worst bench stall of these runs at or beyond the limit, as one line, or None: a plant step
+    that late (`bus.bench_stalls` of each summary) or the relay waiting that long for a CPU
+    (`relay_waits`: (scenario, [(t_from, t_to, ms), ...]) per run)."""
     limit_ms = max_stall_hcu_cycles * hcu_cycle_s / time_scale * 1e3
     worst = None
     for scenario, summary in summaries:
         for t_from, t_to, late_ms in (summary or {}).get("bus", {}).get("bench_stalls", []):
             if late_ms >= limit_ms and (worst is None or late_ms > worst[0]):
-                worst = (late_ms, t_from, scenario)
+                worst = (late_ms, t_from, scenario, "")
+    for scenario, episodes in relay_waits:
+        for t_from, t_to, wait_ms in episodes:
+            if wait_ms >= limit_ms and (worst is None or wait_ms > worst[0]):
+                worst = (wait_ms, t_from, scenario, " (the bus relay waited for a CPU)")
     if worst is None:
         return None
-    return (f"{BENCH_OVERRAN} by {worst[0]:.1f} ms at t = {worst[1]:.2f} s of scenario {worst[2]} "
+    return (f"{BENCH_OVERRAN} by {worst[0]:.1f} ms at t = {worst[1]:.2f} s of scenario {worst[2]}{worst[3]} "
             f"(limit {limit_ms:.1f} ms: {max_stall_hcu_cycles:g} HCU cycle(s) at time scale {time_scale:g})")
 
 
@@ -459,7 +492,9 @@ def pytest_runtest_makereport(item, call):
         return
     limits = _bench_limits(item.config)
     scale = harness.hil.time_scale
-    overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"])
+    relay = harness.hil.relay_watch
+    overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"],
+                             relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs])
                or hcu_starved([(r.scenario, r.hcu_waits()) for r in harness.runs], scale,
                               limits["max_hcu_wait_hcu_cycles"]))
     if overrun is not None and report.failed:
