@@ -6,6 +6,7 @@ requirement, that the JUnit report says so and that the failing test's trace was
 """
 
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -141,7 +142,8 @@ def test_an_unmet_precondition_is_inconclusive_and_named(tmp_path):
     output = proc.stdout + proc.stderr
     assert proc.returncode == 0, output[-3000:]
     assert "inconclusive: precondition not met in scenario steady_50: the ISG is in torque mode while cruising" in output
-    assert "inconclusive" in output and " failed" not in output, output[-3000:]
+    assert "inconclusive" in output and not re.search(r"\b[1-9]\d* failed", output), output[-3000:]
+    assert "1 tests: 0 passed, 0 failed, 1 inconclusive" in output                      # the verdict counts
     skipped = [s.get("message", "") for s in ET.parse(junit).getroot().iter("skipped")]
     assert skipped and "inconclusive: precondition not met" in skipped[0], skipped
 
