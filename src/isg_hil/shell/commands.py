@@ -135,14 +135,13 @@ def cmd_run(args) -> int:
         stack.callback(watcher.stop)
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
         result = plant.run()
-        run_end_wall = time.time()
         seen = watcher.stop()
         exit_code = hcu.stop()
         first_cycle_s = plant.cycle.duration_s / args.repeat if args.repeat > 1 else None
         _finish(args, plant, result, out, {
             "hcu_command": command, "hcu_exit_code": exit_code, "hcu_priority": str(args.hcu_priority),
             "memory": memory_summary(seen.get("memory", {}), MEMORY_PERIOD_S, plant.started_wall, args.time_scale,
-                                     first_cycle_s, run_end_wall),
+                                     first_cycle_s, plant.ended_wall),
             **{f"{name}_cpu_waits": _sim_stretches(episodes, plant.started_wall, args.time_scale)
                for name, episodes in seen.get("waits", {}).items()}})
     return 130 if stop else 0

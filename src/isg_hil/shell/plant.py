@@ -117,6 +117,7 @@ class PlantProcess:
         self.t = 0.0                                   # simulated time of the current step
         self.watch = None                              # () -> reason the HCU cannot answer, or None
         self.started_wall: float | None = None         # time.time() when the cycle started
+        self.ended_wall: float | None = None           # time.time() when its loop ended
         self.injector = None                           # a testing.faults.FaultInjector, or None
         self.on_cycle = None                           # (t) -> None, once per controller cycle (bench control)
         self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
@@ -280,6 +281,7 @@ class PlantProcess:
                         injector.pause_due_s = 0.0
                 if k < n - 1:
                     loop.plant_steps(r.params, r.state, 1)
+        self.ended_wall = time.time()                  # the loop's end; assembling the results follows
         return sim.result_of(self.cycle, opts, s, log, rows, time.perf_counter() - started)
 
     def snapshot(self, k: int) -> dict:
