@@ -2,10 +2,12 @@
 
 Options (group "isg-hil harness"): `--interface/--channel` (the bus; default as `isg-hil run`:
 vcan0 if it is up, else the embedded bus the plugin starts), `--hcu-cmd` (the HCU under test as a
-command; default ours), `--hcu-external` (the HCU is already on the bus: nothing is started),
+command; default ours), `--hcu-external` (the HCU is already on the bus: nothing is started), `--hcu-priority` (its
+scheduling class: other, fifo:N, rr:N),
 `--time-scale`, `--dbc`, `--ecus`, `--scenarios` (default `harness/scenarios.toml`),
 `--harness-out` (where each test's trace and summary go; kept for failing tests) and
-`--keep-traces` (keep them for passing tests too).
+`--keep-traces` (keep them for passing tests too). With pytest-xdist (`-n N`) scenarios run
+side by side, each worker on an embedded bus of its own; on a shared bus `-n` is switched off.
 
 Fixture `bench`: `bench.start("scenario")` starts the plant bench on that scenario (and the HCU
 under test), waits until the HCU has answered and the cycle runs, and returns a `BenchRun` with
