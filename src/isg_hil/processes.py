@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import signal
+import subprocess
 import sys
 
 PR_SET_PDEATHSIG = 1
@@ -24,3 +25,15 @@ def _terminate_with_parent() -> None:
 def child_setup():
     """A `preexec_fn` for subprocess.Popen (None where prctl does not exist)."""
     return _terminate_with_parent if sys.platform.startswith("linux") else None
+
+
+def end(process: subprocess.Popen, grace_s: float = 5.0) -> int:
+    """SIGTERM, then SIGKILL after `grace_s`; the exit status."""
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    return process.returncode

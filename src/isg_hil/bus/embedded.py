@@ -23,6 +23,8 @@ import sys
 import time
 from dataclasses import dataclass
 
+from isg_hil.processes import end
+
 LOOPBACK = "127.0.0.1"
 DEFAULT_PORT = 54701
 READY_PREFIX = "embedded bus ready: "
@@ -57,13 +59,7 @@ class EmbeddedBus:
         return {"CAN_INTERFACE": "embedded", "CAN_CHANNEL": channel_url(self.port)}
 
     def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        end(self.process)
 
     def __enter__(self) -> "EmbeddedBus":
         return self

@@ -21,6 +21,28 @@ import time
 from pathlib import Path
 
 PROC = Path("/proc")
+SAMPLE_PERIOD_S = 0.01      # run-queue wait sampled every 10 ms of wall time
+
+
+def counted_wait_ms(limit_ms: float, period_s: float = SAMPLE_PERIOD_S) -> float:
+    """The wait within one sample from which it counts: the limit itself, or half a sample if the
+    limit is longer (it is then reached over consecutive samples). A loaded host gives every process
+    short waits; summed over long stretches they would void real failures."""
+    return min(limit_ms, 0.5 * period_s * 1e3)
+
+
+def in_simulated_time(episodes, started_wall: float | None, time_scale: float, end_s: float | None = None) -> list:
+    """Episodes (wall_from, wall_to, ms) as [t_from, t_to, ms] in simulated s of a run that started at
+    `started_wall` (None: it never started); those that began before it (a process starting up) or
+    after `end_s` are not the run's."""
+    out = []
+    if started_wall is None:
+        return out
+    for a, b, ms in list(episodes):
+        t_from, t_to = (a - started_wall) * time_scale, (b - started_wall) * time_scale
+        if t_from >= 0 and (end_s is None or t_from <= end_s):
+            out.append([round(t_from, 3), round(t_to, 3), ms])
+    return out
 
 
 def available(proc: Path = PROC) -> bool:
@@ -66,7 +88,7 @@ class RunQueueWatch:
     """Samples a process tree's run-queue wait in a thread; `episodes` as (wall_from, wall_to, wait_ms),
     wall times on `time.time()`'s scale."""
 
-    def __init__(self, pid: int, period_s: float = 0.01, min_wait_ms: float = 1.0, rescan_s: float = 1.0,
+    def __init__(self, pid: int, period_s: float = SAMPLE_PERIOD_S, min_wait_ms: float = 1.0, rescan_s: float = 1.0,
                  proc: Path = PROC, capacity: int = 10_000):
         self.pid, self.period_s, self.min_wait_ms, self.rescan_s = pid, period_s, min_wait_ms, rescan_s
         self.proc, self.capacity = proc, capacity

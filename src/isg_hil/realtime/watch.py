@@ -21,7 +21,7 @@ import sys
 import threading
 from pathlib import Path
 
-from isg_hil.processes import child_setup
+from isg_hil.processes import child_setup, end
 
 
 def _named_pid(text: str) -> tuple[str, int]:
@@ -74,13 +74,7 @@ class WatchProcess:
 
     def stop(self, timeout_s: float = 10.0) -> dict:
         """End it; what it saw ({} if it could not say)."""
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        end(self.process, timeout_s)
         try:
             seen = json.loads(self.out.read_text())
             self.out.unlink()

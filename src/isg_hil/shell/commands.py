@@ -20,6 +20,7 @@ from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
 from isg_hil.realtime.memory import PERIOD_S as MEMORY_PERIOD_S
 from isg_hil.realtime.memory import memory_summary
+from isg_hil.realtime.schedstat import SAMPLE_PERIOD_S, counted_wait_ms, in_simulated_time
 from isg_hil.realtime.watch import WatchProcess
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
 from isg_hil.run_inputs import prepare_run
@@ -74,15 +75,6 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     print_summary(out, summary)
 
 
-def _sim_stretches(episodes, started_wall: float | None, time_scale: float) -> list[list[float]]:
-    """Wall-clock stretches (time.time(), ms) as [t_from, t_to] in simulated s of the run, ms; those
-    that began before the run (a process starting up beside the others) are not the run's."""
-    if started_wall is None:
-        return []
-    return [[round((a - started_wall) * time_scale, 3), round((b - started_wall) * time_scale, 3), ms]
-            for a, b, ms in episodes if a >= started_wall]
-
-
 def _plant_session(args, stack: ExitStack, port: int):
     """Check every input, then bring up the bus and the trace; all are closed by `stack`."""
     contract = BusContract(args.dbc)
@@ -129,9 +121,9 @@ def cmd_run(args) -> int:
         waited = {"hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
         # a sample counts when a thread waited two HCU cycles of wall time in it (at most half a sample):
         # a shorter wait cannot starve a receiver, and a loaded host gives every process short ones
-        period_s = 0.01
-        min_wait_ms = min(2.0 * plant.opts.cycle_s / args.time_scale, 0.5 * period_s) * 1e3
-        watcher = WatchProcess(out / "watch.json", waited, {"plant": os.getpid(), **waited}, period_s, min_wait_ms)
+        min_wait_ms = counted_wait_ms(2.0 * plant.opts.cycle_s / args.time_scale * 1e3)
+        watcher = WatchProcess(out / "watch.json", waited, {"plant": os.getpid(), **waited}, SAMPLE_PERIOD_S,
+                               min_wait_ms)
         stack.callback(watcher.stop)
         _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
         result = plant.run()
@@ -142,7 +134,7 @@ def cmd_run(args) -> int:
             "hcu_command": command, "hcu_exit_code": exit_code, "hcu_priority": str(args.hcu_priority),
             "memory": memory_summary(seen.get("memory", {}), MEMORY_PERIOD_S, plant.started_wall, args.time_scale,
                                      first_cycle_s, plant.ended_wall),
-            **{f"{name}_cpu_waits": _sim_stretches(episodes, plant.started_wall, args.time_scale)
+            **{f"{name}_cpu_waits": in_simulated_time(episodes, plant.started_wall, args.time_scale)
                for name, episodes in seen.get("waits", {}).items()}})
     return 130 if stop else 0
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
 from isg_hil.bus.selection import needs_embedded_server, open_bus, select_bus
-from isg_hil.processes import child_setup
+from isg_hil.processes import child_setup, end
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError
 from isg_hil.shell.common import ShellError
 
@@ -127,15 +127,9 @@ class HcuProcess:
         return False
 
     def stop(self, grace_s: float = 5.0) -> int | None:
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        code = end(self.process, grace_s)
         self.log.close()
-        return self.process.returncode
+        return code
 
 
 def our_hcu_command(variant: str, regen: str, time_scale: float, dbc: Path | None, ecus: Path | None) -> list[str]:

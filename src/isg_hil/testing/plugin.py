@@ -187,8 +187,8 @@ def hil(pytestconfig):
     if handle.relay_pid:                       # the relay is part of the bench: its CPU waits are the bench's
         from isg_hil.realtime.schedstat import RunQueueWatch
 
-        session.relay_watch = RunQueueWatch(handle.relay_pid, WAIT_SAMPLE_S,
-                                            _wait_counted_ms(pytestconfig, opt("time_scale"), "max_stall_hcu_cycles")).start()
+        counted = _wait_counted_ms(pytestconfig, opt("time_scale"), "max_stall_hcu_cycles")
+        session.relay_watch = RunQueueWatch(handle.relay_pid, min_wait_ms=counted).start()
         stack.callback(session.relay_watch.stop)
     yield session
     stack.close()
@@ -262,11 +262,13 @@ class BenchRun:
         """The same for the embedded bus relay (shared by the session's scenarios)."""
         return self._during(relay_watch)
 
-    def _during(self, watch) -> list[tuple[float, float, float]]:
-        if watch is None or self.process.started_wall is None:
+    def _during(self, watch) -> list[list[float]]:
+        from isg_hil.realtime.schedstat import in_simulated_time
+
+        if watch is None:
             return []
-        sim, end = self.process.sim_time, self.process.params.scenario.duration_s
-        return [(sim(a), sim(b), ms) for a, b, ms in list(watch.episodes) if 0 <= sim(a) <= end]   # not start-up
+        return in_simulated_time(watch.episodes, self.process.started_wall, self.process.time_scale,
+                                 self.process.params.scenario.duration_s)
 
 
 class HarnessBench:
@@ -309,8 +311,8 @@ class HarnessBench:
             hcu = HcuProcess(command, {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale)}, out / "hcu.log",
                              hil.scheduling)
             self.stack.callback(hcu.stop)
-            watch = RunQueueWatch(hcu.pid, WAIT_SAMPLE_S,
-                                  _wait_counted_ms(hil.config, scale, "max_hcu_wait_hcu_cycles")).start()
+            counted = _wait_counted_ms(hil.config, scale, "max_hcu_wait_hcu_cycles")
+            watch = RunQueueWatch(hcu.pid, min_wait_ms=counted).start()
             self.stack.callback(watch.stop)
         try:
             process.wait_started(params.hcu_wait_s + START_MARGIN_S, hcu.died if hcu else lambda: None)
@@ -398,15 +400,11 @@ def _bench_limits(config) -> dict:
     return config.stash[LIMITS_KEY]
 
 
-WAIT_SAMPLE_S = 0.01        # run-queue wait sampled every 10 ms of wall time
-
-
 def _wait_counted_ms(config, time_scale: float, key: str, hcu_cycle_s: float = 0.01) -> float:
-    """The wait within one sample from which it counts: the limit itself, or half a sample if the
-    limit is longer (it is then reached over consecutive samples). A loaded host gives every process
-    short waits; summed over long stretches they would void real failures."""
-    limit_ms = _bench_limits(config)[key] * hcu_cycle_s / time_scale * 1e3
-    return min(limit_ms, 0.5 * WAIT_SAMPLE_S * 1e3)
+    """The per-sample wait that counts towards the `[bench]` limit `key` (realtime.schedstat)."""
+    from isg_hil.realtime.schedstat import counted_wait_ms
+
+    return counted_wait_ms(_bench_limits(config)[key] * hcu_cycle_s / time_scale * 1e3)
 
 
 def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float = 0.01,
