@@ -10,12 +10,17 @@ It replaced python-can-remote's websocket server, which relayed every frame thro
 websocket (un)masking and cost more CPU than the plant itself (measured: 50 % of a core at time
 scale 3); see the README for the figures of both.
 
-    python -m isg_hil.bus.embedded [--port N]     # serve until SIGINT/SIGTERM; prints the channel
+It also serves socketcand's raw mode (`isg_hil.bus.socketcand`) on a port of its own, so a client
+with only python-can (`interface="socketcand"`) or any socketcand client (a firmware HCU built for
+the host) joins the same bus:
+
+    python -m isg_hil.bus.embedded [--port N] [--socketcand-port N]   # serve until SIGINT/SIGTERM
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import subprocess
@@ -27,7 +32,9 @@ from isg_hil.processes import end
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_PORT = 54701
+DEFAULT_SOCKETCAND_PORT = 29536      # socketcand's own default port, 29536
 READY_PREFIX = "embedded bus ready: "
+SOCKETCAND_MARK = " socketcand "
 
 
 class EmbeddedBusError(RuntimeError):
@@ -37,6 +44,12 @@ class EmbeddedBusError(RuntimeError):
 def embedded_port() -> int:
     """The port of the embedded bus that `isg-hil plant` and `isg-hil hcu` meet on by default."""
     return int(os.environ.get("ISG_HIL_EMBEDDED_PORT", DEFAULT_PORT))
+
+
+def socketcand_port_default(port: int) -> int:
+    """The socketcand port beside embedded port `port`: socketcand's own 29536 next to the
+    well-known embedded port, any free port next to a free one (0)."""
+    return int(os.environ.get("ISG_HIL_SOCKETCAND_PORT", DEFAULT_SOCKETCAND_PORT)) if port else 0
 
 
 def channel_url(port: int) -> str:
@@ -49,14 +62,26 @@ class EmbeddedBus:
 
     process: subprocess.Popen
     port: int
+    socketcand_port: int | None = None
 
     @property
     def config(self) -> dict:
         return {"interface": "embedded", "channel": channel_url(self.port)}
 
-    def environment(self) -> dict:
-        """What a child process needs to join this bus through python-can's own configuration."""
-        return {"CAN_INTERFACE": "embedded", "CAN_CHANNEL": channel_url(self.port)}
+    def environment(self, via: str = "embedded") -> dict:
+        """What a child process needs to join this bus through python-can's own configuration
+        (`CAN_INTERFACE`, `CAN_CHANNEL`, `CAN_CONFIG`): by this package's interface (`embedded`),
+        or by python-can's socketcand client (`socketcand`), with the endpoint also in
+        `ISG_HIL_SOCKETCAND` (HOST:PORT) for clients that are not python-can."""
+        if via == "embedded":
+            return {"CAN_INTERFACE": "embedded", "CAN_CHANNEL": channel_url(self.port)}
+        if via != "socketcand" or self.socketcand_port is None:
+            raise EmbeddedBusError(f"the embedded bus on {channel_url(self.port)} has no {via} endpoint")
+        from isg_hil.bus.socketcand import DEFAULT_BUS_NAME
+
+        return {"CAN_INTERFACE": "socketcand", "CAN_CHANNEL": DEFAULT_BUS_NAME,
+                "CAN_CONFIG": json.dumps({"host": LOOPBACK, "port": self.socketcand_port}),
+                "ISG_HIL_SOCKETCAND": channel_url(self.socketcand_port)}
 
     def stop(self) -> None:
         end(self.process)
@@ -68,11 +93,14 @@ class EmbeddedBus:
         self.stop()
 
 
-def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
+def start_embedded_bus(port: int = 0, timeout_s: float = 20.0, socketcand_port: int | None = None) -> EmbeddedBus:
+    """Start the server (port 0: any free port; socketcand beside it, `socketcand_port_default`)
+    and wait until it accepts clients."""
     from isg_hil.processes import child_setup
 
-    """Start the server (port 0: any free port) and wait until it accepts clients."""
-    process = subprocess.Popen([sys.executable, "-m", "isg_hil.bus.embedded", "--port", str(port)],
+    socketcand_port = socketcand_port_default(port) if socketcand_port is None else socketcand_port
+    process = subprocess.Popen([sys.executable, "-m", "isg_hil.bus.embedded", "--port", str(port),
+                                "--socketcand-port", str(socketcand_port)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                start_new_session=True, preexec_fn=child_setup())
     deadline = time.monotonic() + timeout_s
@@ -80,7 +108,9 @@ def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
     while time.monotonic() < deadline:
         line = process.stdout.readline()
         if line.startswith(READY_PREFIX):
-            return EmbeddedBus(process, int(line[len(READY_PREFIX):].strip().rsplit(":", 1)[1]))
+            native, _, other = line[len(READY_PREFIX):].strip().partition(SOCKETCAND_MARK.strip())
+            return EmbeddedBus(process, int(native.strip().rsplit(":", 1)[1]),
+                               int(other.strip().rsplit(":", 1)[1]) if other else None)
         if not line and process.poll() is not None:
             break
     process.kill()
@@ -89,7 +119,7 @@ def start_embedded_bus(port: int = 0, timeout_s: float = 20.0) -> EmbeddedBus:
     raise EmbeddedBusError(f"the embedded bus did not start on {LOOPBACK}:{port}: {reason}")
 
 
-def serve(port: int) -> int:
+def serve(port: int, socketcand_port: int | None = None) -> int:
     from isg_hil.bus.relay import RelayServer
     from isg_hil.realtime.loop import try_realtime_priority
 
@@ -98,9 +128,10 @@ def serve(port: int) -> int:
     try_realtime_priority()
 
     try:
-        server = RelayServer(port)
+        server = RelayServer(port, socketcand_port)
     except OSError as exc:
-        print(f"embedded bus: cannot listen on {LOOPBACK}:{port}: {exc.strerror}", file=sys.stderr)
+        which = f"{port}" + (f" or {socketcand_port} (socketcand)" if socketcand_port else "")
+        print(f"embedded bus: cannot listen on {LOOPBACK}:{which}: {exc.strerror}", file=sys.stderr)
         return 2
 
     def stop(signum, frame):
@@ -109,7 +140,8 @@ def serve(port: int) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGHUP, stop)
-    print(f"{READY_PREFIX}{channel_url(server.port)}", flush=True)
+    endpoint = "" if server.socketcand_port is None else f"{SOCKETCAND_MARK}{channel_url(server.socketcand_port)}"
+    print(f"{READY_PREFIX}{channel_url(server.port)}{endpoint}", flush=True)
     try:
         server.serve_forever()
     finally:
@@ -120,7 +152,10 @@ def serve(port: int) -> int:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m isg_hil.bus.embedded", description=__doc__.splitlines()[0])
     p.add_argument("--port", type=int, default=embedded_port())
-    return serve(p.parse_args(argv).port)
+    p.add_argument("--socketcand-port", type=int, default=None,
+                   help="serve socketcand's raw mode on this port too (0: any free port; default: none)")
+    args = p.parse_args(argv)
+    return serve(args.port, args.socketcand_port)
 
 
 if __name__ == "__main__":

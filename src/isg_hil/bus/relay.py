@@ -7,9 +7,8 @@ client sends to every other client (never back to the sender, as python-can's bu
 default). TCP makes it lossless and ordered; since records have a fixed size the server forwards
 whole chunks without parsing them, so its cost is per socket read, not per frame.
 
-Record (24 bytes, little endian): timestamp (float64, the sender's `time.time()`), arbitration ID
-(uint32), flags (uint8: extended, remote, error), DLC (uint8), 2 pad bytes, 8 data bytes. Classic
-CAN only (no CAN FD). The python-can interface is registered as ``embedded``:
+The record is `isg_hil.bus.wire.RECORD` (24 bytes). Classic CAN only (no CAN FD). The python-can
+interface is registered as ``embedded``:
 
     can.Bus(interface="embedded", channel="127.0.0.1:54701")
 
@@ -22,15 +21,13 @@ from __future__ import annotations
 import select
 import selectors
 import socket
-import struct
 import sys
 import time
 
 import can
 
-RECORD = struct.Struct("<dIBB2x8s")
-RECORD_SIZE = RECORD.size            # 24
-FLAG_EXTENDED, FLAG_REMOTE, FLAG_ERROR = 1, 2, 4
+from isg_hil.bus import socketcand
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, RECORD, RECORD_SIZE
 LOOPBACK = "127.0.0.1"
 MAX_BACKLOG = 64 * 1024 * 1024
 READ_CHUNK = 256 * 1024
@@ -136,32 +133,60 @@ class RelayBus(can.BusABC):
 
 
 class RelayServer:
-    """The hub: forwards every client's records to every other client. Single thread, selectors."""
+    """The hub: forwards every client's frames to every other client. Single thread, selectors.
 
-    def __init__(self, port: int = 0):
-        self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.listener.bind((LOOPBACK, port))
-        self.listener.listen(16)
-        self.listener.setblocking(False)
-        self.port = self.listener.getsockname()[1]
+    Native clients (`RelayBus`) connect to `port` and exchange records; socketcand clients connect
+    to `socketcand_port` (if one is asked for) and speak `isg_hil.bus.socketcand`'s text. Both kinds
+    see every frame in the order the relay read it. A socketcand client's frames start
+    `JOIN_HOLD_S` after the `< ok >` to its `< rawmode >`, queued meanwhile (none lost): python-can's
+    client reads that `< ok >` with one `recv` and fails if frames arrive in the same read."""
+
+    JOIN_HOLD_S = 0.1
+
+    def __init__(self, port: int = 0, socketcand_port: int | None = None,
+                 socketcand_bus: str = socketcand.DEFAULT_BUS_NAME):
         self.selector = selectors.DefaultSelector()
-        self.selector.register(self.listener, selectors.EVENT_READ, None)
+        self.listener = self._listen(port, "native")
+        self.port = self.listener.getsockname()[1]
+        self.socketcand_listener = None if socketcand_port is None else self._listen(socketcand_port, "socketcand")
+        self.socketcand_port = None if self.socketcand_listener is None else self.socketcand_listener.getsockname()[1]
+        self.socketcand_bus = socketcand_bus
         self.clients: dict[socket.socket, dict] = {}
         self.frames = 0
+        self.malformed = 0
+        self.holding: set[socket.socket] = set()     # socketcand clients whose frames have not started
         self.running = True
 
-    def _accept(self) -> None:
-        conn, _ = self.listener.accept()
+    def _listen(self, port: int, kind: str) -> socket.socket:
+        listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            listener.bind((LOOPBACK, port))
+        except OSError:
+            listener.close()
+            raise
+        listener.listen(16)
+        listener.setblocking(False)
+        self.selector.register(listener, selectors.EVENT_READ, kind)
+        return listener
+
+    def _accept(self, listener: socket.socket, kind: str) -> None:
+        conn, _ = listener.accept()
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.clients[conn] = {"pending": bytearray(), "partial": bytearray()}
+        session = socketcand.Session(self.socketcand_bus) if kind == "socketcand" else None
+        self.clients[conn] = {"pending": bytearray(), "partial": bytearray(), "session": session, "held_until": None}
         self.selector.register(conn, selectors.EVENT_READ, "client")
+        if session is not None:
+            self._queue(conn, socketcand.HELLO)
 
     def _drop(self, conn: socket.socket, why: str | None = None) -> None:
         if why:
             print(f"embedded bus: client dropped: {why}", file=sys.stderr, flush=True)
-        self.clients.pop(conn, None)
+        state = self.clients.pop(conn, None)
+        self.holding.discard(conn)
+        if state is not None and state["session"] is not None:
+            self.malformed += state["session"].malformed
         try:
             self.selector.unregister(conn)
         except (KeyError, ValueError):
@@ -170,7 +195,7 @@ class RelayServer:
 
     def _flush(self, conn: socket.socket) -> None:
         state = self.clients.get(conn)
-        if state is None:
+        if state is None or state["held_until"] is not None:
             return
         pending = state["pending"]
         try:
@@ -184,6 +209,42 @@ class RelayServer:
         events = selectors.EVENT_READ | (selectors.EVENT_WRITE if pending else 0)
         self.selector.modify(conn, events, "client")
 
+    def _queue(self, conn: socket.socket, data: bytes) -> None:
+        """Send `data` to one client now, or queue it behind what it has not taken yet."""
+        state = self.clients[conn]
+        pending = state["pending"]
+        if len(pending) > MAX_BACKLOG:
+            self._drop(conn, f"it stopped reading ({len(pending) // RECORD_SIZE} frames queued)")
+            return
+        if pending or state["held_until"] is not None:
+            pending += data
+            return
+        try:
+            sent = conn.send(data)
+        except BlockingIOError:
+            sent = 0
+        except OSError:
+            self._drop(conn)
+            return
+        if sent < len(data):
+            pending += data[sent:]
+            self.selector.modify(conn, selectors.EVENT_READ | selectors.EVENT_WRITE, "client")
+
+    def _broadcast(self, block: bytes, sender: socket.socket) -> None:
+        """Every frame of `block` (records) to every client but its sender, in each one's form."""
+        self.frames += len(block) // RECORD_SIZE
+        text = None
+        for other, other_state in list(self.clients.items()):
+            if other is sender:
+                continue
+            session = other_state["session"]
+            if session is None:
+                self._queue(other, block)
+            elif session.receives_frames:
+                text = socketcand.frame_text(block) if text is None else text
+                if text:
+                    self._queue(other, text)
+
     def _read(self, conn: socket.socket) -> None:
         try:
             chunk = conn.recv(READ_CHUNK)
@@ -195,39 +256,47 @@ class RelayServer:
             self._drop(conn)
             return
         state = self.clients[conn]
+        session = state["session"]
+        if session is not None:
+            was_raw = session.receives_frames
+            replies, records = session.feed(chunk)
+            if replies:
+                self._queue(conn, replies)
+            if session.state == socketcand.CLOSED:
+                self._flush(conn)
+                self._drop(conn)
+                return
+            if session.receives_frames and not was_raw:
+                state["held_until"] = time.monotonic() + self.JOIN_HOLD_S
+                self.holding.add(conn)
+            if records:
+                self._broadcast(records, conn)
+            return
         data = state["partial"] + chunk if state["partial"] else chunk
         whole = len(data) - len(data) % RECORD_SIZE
         state["partial"] = bytearray(data[whole:])
-        if not whole:
-            return
-        block = bytes(data[:whole]) if whole != len(data) or not isinstance(data, bytes) else data
-        self.frames += whole // RECORD_SIZE
-        for other, other_state in list(self.clients.items()):
-            if other is conn:
-                continue
-            pending = other_state["pending"]
-            if len(pending) > MAX_BACKLOG:
-                self._drop(other, f"it stopped reading ({len(pending) // RECORD_SIZE} frames queued)")
-                continue
-            if pending:
-                pending += block
-                continue
-            try:
-                sent = other.send(block)
-            except BlockingIOError:
-                sent = 0
-            except OSError:
-                self._drop(other)
-                continue
-            if sent < len(block):
-                pending += block[sent:]
-                self.selector.modify(other, selectors.EVENT_READ | selectors.EVENT_WRITE, "client")
+        if whole:
+            self._broadcast(bytes(data[:whole]) if whole != len(data) or not isinstance(data, bytes) else data, conn)
+
+    def _release_held(self) -> float:
+        """Start the frames of socketcand clients whose hold has passed; seconds to the next one."""
+        now, wait = time.monotonic(), 0.2
+        for conn in list(self.holding):
+            state = self.clients[conn]
+            until = state["held_until"]
+            if until <= now:
+                state["held_until"] = None
+                self.holding.discard(conn)
+                self._flush(conn)
+            else:
+                wait = min(wait, until - now)
+        return wait
 
     def serve_forever(self) -> None:
         while self.running:
-            for key, events in self.selector.select(timeout=0.2):
-                if key.data is None:
-                    self._accept()
+            for key, events in self.selector.select(timeout=self._release_held()):
+                if key.data != "client":
+                    self._accept(key.fileobj, key.data)
                     continue
                 conn = key.fileobj
                 if events & selectors.EVENT_WRITE:
@@ -238,5 +307,10 @@ class RelayServer:
     def close(self) -> None:
         for conn in list(self.clients):
             self._drop(conn)
+        if self.malformed:
+            print(f"embedded bus: socketcand clients sent {self.malformed} malformed < send > command(s), "
+                  "dropped as socketcand drops them", file=sys.stderr, flush=True)
         self.selector.close()
         self.listener.close()
+        if self.socketcand_listener is not None:
+            self.socketcand_listener.close()
