@@ -64,8 +64,13 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
             rows.append((f"{who} CPU waits (runnable, no core)", "none" if worst is None else
                          f"{len(bus[key])}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"))
     if loop:
-        rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} "
-                                                    f"(worst {loop.get('jitter_us_max', 0) / 1e3:.1f} ms late)"))
+        from isg_hil.realtime.loop import kept_time, missed_pct
+
+        rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} of {loop.get('steps', 0)} steps "
+                                                    f"({missed_pct(loop):.1f} %), worst "
+                                                    f"{loop.get('jitter_us_max', 0) / 1e3:.1f} ms late"))
+        rows.append(("bench kept the time scale", "yes" if kept_time(loop) else
+                     "NO: not a real-time result; lower --time-scale"))
     for name, m in bus.get("memory", {}).get("processes", {}).items():
         growth = f", {m['growth_pct']:+.1f} % after the first cycle" if "growth_pct" in m else ""
         rows.append((f"memory: {name}", f"{m['max_MB']:.0f} MB max{growth}"))
@@ -76,7 +81,8 @@ def print_summary(out: Path, s: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"{s['cycle']} x{s['repeat']}  driver={s['driver']} regen={s['regen']} variant={s['variant']}")
+    repeat = f" x{s['repeat']}" if s["repeat"] > 1 else ""
+    table = Table(title=f"{s['cycle']}{repeat}  driver={s['driver']} regen={s['regen']} variant={s['variant']}")
     table.add_column("figure")
     table.add_column("value", justify="right")
     e, err = s["energy_kJ"], s["speed_error_kmh"]

@@ -96,6 +96,20 @@ def try_realtime_priority() -> list[str]:
     return features
 
 
+HELD_MAX_MISSED_PCT = 10.0   # more plant steps than this a period or more late: the bench did not keep time
+
+
+def missed_pct(loop: dict) -> float:
+    """The share of plant steps that started a step period or more late (`bus.loop`), in %."""
+    return 100.0 * loop.get("deadline_misses", 0) / max(1, loop.get("steps", 0))
+
+
+def kept_time(loop: dict) -> bool:
+    """Whether the plant loop kept the time scale: a run where it did not (the machine cannot
+    compute the bench at that scale) is no real-time result, whatever its timeouts say."""
+    return missed_pct(loop) <= HELD_MAX_MISSED_PCT
+
+
 class DeadlineClock:
     def __init__(self, period_s: float, spin_s: float = 200e-6, capacity: int = 1 << 16):
         if period_s <= 0:

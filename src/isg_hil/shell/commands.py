@@ -27,6 +27,7 @@ from isg_hil.run_inputs import prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
+from isg_hil.realtime.loop import kept_time, missed_pct
 from isg_hil.shell.overruns import explain_safe_states
 from isg_hil.shell.plant import PlantProcess, RealtimeOptions
 from isg_hil.shell.run import HcuProcess, bring_up_bus, hcu_command, join_bus, our_hcu_command
@@ -73,6 +74,10 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
                          completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
     write_run(out, summary, result.timeseries)
     print_summary(out, summary)
+    if bus.get("loop") and not kept_time(bus["loop"]):
+        _warn(f"the plant did not keep {args.time_scale:g}x on this machine: {missed_pct(bus['loop']):.0f} % of its "
+              f"steps started a step or more late (worst {bus['loop']['jitter_us_max'] / 1e3:.0f} ms); its timeouts "
+              "are the bench's, not the HCU's: run at a lower --time-scale")
 
 
 def _plant_session(args, stack: ExitStack, port: int):
