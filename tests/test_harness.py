@@ -190,3 +190,51 @@ def test_an_hcu_starved_of_its_core_is_an_error_not_a_failure(tmp_path):
     assert not list(case.iter("failure")), "a starved HCU must not be reported as failing"
     errors = [e.get("message", "") for e in case.iter("error")]
     assert errors and "for a CPU (runnable, not running)" in errors[0], errors
+
+
+PLAIN = ROOT / "tests" / "hcus" / "plain_hcu.py"
+PLAIN_SELECTION = ["harness/test_commands.py::test_command_periods_match_the_dbc",
+                   "harness/test_commands.py::test_command_frames_carry_valid_crcs_and_counters",
+                   "harness/test_functions.py::test_launch_from_standstill_reaches_the_target_speed"]
+
+
+def without_isg_hil(script: Path) -> str:
+    """A command that runs `script` as a process with only python-can and cantools would
+    (tests/hcus/isolated.py: no isg_hil importable, the environment's PYTHON* variables ignored)."""
+    import sysconfig
+
+    return f"{sys.executable} -I -S {ROOT / 'tests' / 'hcus' / 'isolated.py'} {sysconfig.get_paths()['purelib']} {script}"
+
+
+def test_an_hcu_with_only_python_can_passes_through_the_socketcand_endpoint(tmp_path):
+    """An HCU written from the DBC alone (python-can and cantools, isg_hil refused at import) joins the
+    embedded bus through python-can's own socketcand client, and passes REQ-COM-1/2 and REQ-FUN-1 at
+    1x, the bench's driver told of its linear pedal map and its regeneration (tests/hcus/plain_hcu.toml)."""
+    proc, junit, out = run_harness(tmp_path, PLAIN_SELECTION, without_isg_hil(PLAIN), scale="1",
+                                   extra=["--hcu-via", "socketcand", "--hcu-knowledge", str(PLAIN.with_suffix(".toml")),
+                                          "-n", "3"])
+    judged(proc)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output[-3000:]
+    assert "3 tests: 3 passed" in output, output[-3000:]
+    cases = list(ET.parse(junit).getroot().iter("testcase"))
+    assert len(cases) == 3 and not any(list(c.iter("failure")) + list(c.iter("error")) for c in cases)
+
+
+def test_the_python_can_only_hcu_cannot_import_isg_hil():
+    """The isolation the test above relies on: isg_hil is not importable in such a process."""
+    probe = subprocess.run(without_isg_hil(ROOT / "tests" / "hcus" / "probe_imports.py").split(), capture_output=True,
+                           text=True, timeout=60)
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    assert probe.stdout.split() == ["can", "cantools", "refused:", "isg_hil"], probe.stdout
+
+
+def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sake(tmp_path):
+    """The same HCU, the bench's driver assuming our pedal map and regeneration (the default): it
+    presses too little for the plain HCU's linear map and REQ-FUN-1 fails (measured: 18.8 km/h by
+    12 s), which the description file above avoids. The knowledge is an input that matters."""
+    proc, _, _ = run_harness(tmp_path, PLAIN_SELECTION[2], without_isg_hil(PLAIN), scale="1",
+                             extra=["--hcu-via", "socketcand", "--hcu-knowledge", "ours"])
+    judged(proc)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in output, output[-3000:]

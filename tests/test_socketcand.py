@@ -129,3 +129,37 @@ def embedded_hold() -> float:
     from isg_hil.bus.relay import RelayServer
 
     return RelayServer.JOIN_HOLD_S
+
+
+def test_the_stub_in_docs_socketcand_md_joins_with_python_can_alone(embedded, tmp_path):
+    import re
+    import subprocess
+    import sys
+    import sysconfig
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    stub = re.search(r"```python\n(.*?)```", (root / "docs" / "socketcand.md").read_text(), flags=re.S).group(1)
+    assert len(stub.strip().splitlines()) == 5
+    (tmp_path / "stub.py").write_text(stub)
+    isolated = root / "tests" / "hcus" / "isolated.py"
+    env = {"PATH": "/usr/bin:/bin", **embedded.environment("socketcand")}
+    proc = subprocess.Popen([sys.executable, "-I", "-S", str(isolated), sysconfig.get_paths()["purelib"],
+                             str(tmp_path / "stub.py")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    native = can.Bus(**embedded.config)
+    try:
+        line = ""
+        deadline = time.monotonic() + 30.0
+        import select
+
+        while not line and time.monotonic() < deadline:
+            native.send(can.Message(arbitration_id=0x0C0, data=bytes([0, 0, 0x80, 0x0C, 0, 0, 0, 0]),
+                                    is_extended_id=False))          # 0x0C80 x 0.25 = 800 rpm
+            if select.select([proc.stdout], [], [], 0.2)[0]:
+                line = proc.stdout.readline().strip()
+        assert line == "engine 800.0 rpm", (line, proc.stderr.read() if proc.poll() is not None else "")
+    finally:
+        proc.kill()
+        proc.wait()
+        native.shutdown()

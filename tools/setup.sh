@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Set up isg-hil on a fresh machine: a virtual environment in .venv with the package (editable)
-# and its test dependencies, all from this repository's pyproject.toml.
+# with its test dependencies and the mf4 extra, all from this repository's pyproject.toml.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
 "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { echo "setup: Python 3.11 or newer is needed" >&2; exit 1; }
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test,mf4]'
 echo "setup: ready (.venv/bin/isg-hil)" >&2

@@ -6,6 +6,8 @@
 | sweep_vehicle_seconds_per_s, sweep_n | `isg_hil.sweep` of N = 1000 initial-SoC points, controllers and plant at 10 ms, one core, compiled | the same sweep as plain Python (a child process with `NUMBA_DISABLE_JIT=1`), 4 points |
 | rt_jitter_us_p99, rt_deadline_misses | lateness of a 1 ms DeadlineClock loop (sleep then spin) | rt_naive_jitter_us_p99: `time.sleep(dt)` |
 | bus_frames_per_s | encode+send and receive+decode through the embedded bus | raw send+receive without the codec |
+| socketcand_frames_per_s, socketcand_send_frames_per_s | raw frames from a native client to python-can's socketcand client through the relay's socketcand endpoint, and back | bus_raw_frames_per_s: the same native to native |
+| socketcand_latency_us_p50/p99 | one frame every 0.5 ms, sender's time.time() to the socketcand client's recv | embedded_latency_us_p50/p99: the same to a native client |
 | hcu_roundtrip_us_p50/p99 | a status frame out -> our HCU's next command frame back, embedded bus, 1x | - (it includes the phase of the HCU's own 10 ms cycle; bus_latency_us_* is the one-way frame latency) |
 | codec_encode_us, codec_decode_us | per frame, all 14 messages; ours clamps, counts and computes the E2E CRC | cantools strict encode (no CRC) / plain decode |
 """
@@ -151,6 +153,55 @@ def bench_bus(frames: int) -> dict:
     return {"bus_frames_per_s": ours, "bus_raw_frames_per_s": raw}
 
 
+def bench_socketcand(frames: int, latency_frames: int) -> dict:
+    import logging
+
+    import can
+
+    from isg_hil.bus.embedded import start_embedded_bus
+    from isg_hil.bus.relay import RelayServer
+
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)   # per straddled read
+
+    def throughput(tx, rx) -> float:
+        started = time.perf_counter()
+        for i in range(frames):
+            tx.send(can.Message(arbitration_id=0x100 + i % 64, data=i.to_bytes(8, "little"), is_extended_id=False))
+        for got in range(frames):
+            msg = rx.recv(5.0)
+            if msg is None:
+                raise RuntimeError(f"socketcand endpoint lost frames: {got} of {frames}")
+        return frames / (time.perf_counter() - started)
+
+    def latency(tx, rx) -> list[float]:
+        out = []
+        for i in range(latency_frames):
+            tx.send(can.Message(arbitration_id=0x123, data=b"\x01", is_extended_id=False))
+            msg = rx.recv(1.0)
+            if msg is None:
+                raise RuntimeError("socketcand endpoint lost a frame")
+            out.append(time.time() - msg.timestamp)
+            time.sleep(0.0005)
+        return out
+
+    with start_embedded_bus(0) as server:
+        native, other = can.Bus(**server.config), can.Bus(**server.config)
+        sc = can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=server.socketcand_port,
+                     tcp_tune=True)
+        try:
+            time.sleep(2 * RelayServer.JOIN_HOLD_S)
+            to_sc = throughput(native, sc)
+            from_sc = throughput(sc, native)
+            l_sc = _percentiles(latency(native, sc))
+            l_native = _percentiles(latency(native, other))
+        finally:
+            for bus in (native, other, sc):
+                bus.shutdown()
+    return {"socketcand_frames_per_s": to_sc, "socketcand_send_frames_per_s": from_sc,
+            "socketcand_latency_us_p50": l_sc[0], "socketcand_latency_us_p99": l_sc[1],
+            "embedded_latency_us_p50": l_native[0], "embedded_latency_us_p99": l_native[1]}
+
+
 def bench_roundtrip(seconds: float) -> dict:
     import can
 
@@ -233,6 +284,7 @@ def run_all(quick: bool) -> dict:
                "quick": quick, "date": time.strftime("%Y-%m-%d %H:%M")}
     figures.update(bench_codec(200 if quick else 2000))
     figures.update(bench_bus(20_000 if quick else 100_000))
+    figures.update(bench_socketcand(20_000 if quick else 100_000, 1000 if quick else 5000))
     figures.update(bench_realtime(5.0 if quick else 60.0))
     half = bench_realtime(2.0 if quick else 60.0, 0.0005)
     figures.update({f"rt_500us_{k[3:]}": v for k, v in half.items() if k.startswith("rt_") and k != "rt_features"})
@@ -247,6 +299,10 @@ ROWS = [
     ("sweep, vehicle s per wall s", "sweep_vehicle_seconds_per_s", "sweep_baseline_vehicle_seconds_per_s", ""),
     ("loop lateness p99 (1 ms)", "rt_jitter_us_p99", "rt_naive_jitter_us_p99", "us"),
     ("bus frames/s (codec + embedded bus)", "bus_frames_per_s", "bus_raw_frames_per_s", ""),
+    ("socketcand endpoint: frames/s to a python-can client", "socketcand_frames_per_s", "bus_raw_frames_per_s", ""),
+    ("socketcand endpoint: frames/s from a python-can client", "socketcand_send_frames_per_s", "bus_raw_frames_per_s", ""),
+    ("socketcand endpoint: one-way latency p50", "socketcand_latency_us_p50", "embedded_latency_us_p50", "us"),
+    ("socketcand endpoint: one-way latency p99", "socketcand_latency_us_p99", "embedded_latency_us_p99", "us"),
     ("HCU round trip p50", "hcu_roundtrip_us_p50", None, "us"),
     ("HCU round trip p99", "hcu_roundtrip_us_p99", None, "us"),
     ("HCU frame latency on the bus p50", "bus_latency_us_p50", None, "us"),

@@ -311,6 +311,8 @@ def _check_consistency(cal: Calibration, ecus_dir: Path) -> None:
     """Cross-key rules that a single range cannot express."""
 
     def fail(file: str, key: str, problem: str) -> typing.NoReturn:
+        if ecus_dir.suffix == ".toml":          # one file of overrides (e.g. an HCU description)
+            raise ConfigError(f"{ecus_dir}: key '{file}.{key}': {problem}")
         raise ConfigError(f"{ecus_dir / (file + '.toml')}: key '{key}': {problem}")
 
     for name in ("engine_1300", "engine_1600"):

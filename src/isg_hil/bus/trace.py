@@ -4,6 +4,11 @@
 for `.blf`, ...); it flushes at least every `flush_every_s` of wall time and on `close()`, so a
 run stopped by Ctrl-C or SIGTERM leaves a complete file, and one killed outright leaves at most
 the last fraction of a second unwritten, never a corrupt complete line.
+
+An `.mf4` trace (`isg_hil.bus.mf4`) is written as a candump log beside it (`NAME.mf4.part.log`)
+while the run lasts and converted at `close()`: an MDF4 file is only valid once it is closed, so
+a killed run leaves the part log, complete up to its last flush, which `isg-hil trace convert`
+turns into the `.mf4`.
 """
 
 from __future__ import annotations
@@ -24,12 +29,33 @@ class TraceError(ValueError):
     """A trace that cannot be written or read (one-line message)."""
 
 
+def mf4_support():
+    """`isg_hil.bus.mf4`, or a one-line TraceError that names the extra it needs."""
+    from isg_hil.bus import mf4
+
+    try:
+        mf4.require()
+    except mf4.Mf4Unavailable as exc:
+        raise TraceError(str(exc)) from None
+    return mf4
+
+
+def is_mf4(path: Path) -> bool:
+    return Path(path).suffix.lower() == ".mf4"
+
+
 class TraceWriter:
     def __init__(self, path: Path, channel: str = "can0", flush_every_s: float = 0.1):
         self.path = Path(path)
+        self.part = None                    # the candump log an .mf4 trace is recorded in first
+        if is_mf4(self.path):
+            mf4_support()
+            self.part = self.path.with_name(self.path.name + ".part.log")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            if self.path.suffix == ".log":
+            if self.part is not None:
+                self.writer = can.CanutilsLogWriter(self.part, channel=channel)
+            elif self.path.suffix == ".log":
                 self.writer = can.CanutilsLogWriter(self.path, channel=channel)
             else:
                 self.writer = can.Logger(self.path)
@@ -38,6 +64,7 @@ class TraceWriter:
         self.flush_every = flush_every_s
         self.next_flush = time.monotonic() + flush_every_s
         self.frames = 0
+        self.closed = False
 
     def write(self, msg: can.Message) -> None:
         self.writer.on_message_received(msg)
@@ -52,7 +79,13 @@ class TraceWriter:
                 file.flush()
 
     def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
         self.writer.stop()
+        if self.part is not None and self.part.exists():
+            mf4_support().write_trace(list(read_trace(self.part)), self.path)
+            self.part.unlink()
 
 
 def read_trace(path: Path, warn=None):
@@ -68,6 +101,8 @@ def read_trace(path: Path, warn=None):
     if path.suffix == ".log":
         yield from _read_candump(path, warn)
         return
+    if is_mf4(path):
+        mf4_support()
     try:
         reader = can.LogReader(path)
     except (ValueError, struct.error, EOFError, OSError) as exc:     # e.g. a BLF file with a bad header
@@ -151,6 +186,8 @@ def convert_trace(source: Path, target: Path, warn=None) -> int:
     if target.resolve() == source.resolve():
         raise TraceError(f"{target}: the output would overwrite the input")
     frames = list(read_trace(source, warn))          # read all first: a corrupt input writes nothing
+    if is_mf4(target):
+        return mf4_support().write_trace(frames, target)     # in one piece (python-can's MF4Writer: frame by frame)
     integer_channels = target.suffix.lower() in (".asc", ".blf")
     writer = TraceWriter(target, flush_every_s=1.0)
     try:

@@ -16,21 +16,21 @@ from isg_hil import config, jit, sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
-from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, trace_stats
+from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, is_mf4, mf4_support, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
 from isg_hil.realtime.memory import PERIOD_S as MEMORY_PERIOD_S
 from isg_hil.realtime.memory import memory_summary
 from isg_hil.realtime.schedstat import SAMPLE_PERIOD_S, counted_wait_ms, in_simulated_time
 from isg_hil.realtime.watch import WatchProcess
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
-from isg_hil.run_inputs import prepare_run
+from isg_hil.run_inputs import hcu_knowledge, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
 from isg_hil.realtime.loop import kept_time, missed_pct
 from isg_hil.shell.overruns import explain_safe_states
 from isg_hil.shell.plant import PlantProcess, RealtimeOptions
-from isg_hil.shell.run import HcuProcess, bring_up_bus, hcu_command, join_bus, our_hcu_command
+from isg_hil.shell.run import HCU_VIA, HcuProcess, bring_up_bus, hcu_command, join_bus, our_hcu_command
 
 
 def add_bus_options(p: argparse.ArgumentParser, time_scale_type) -> None:
@@ -50,6 +50,13 @@ def add_bench_options(p: argparse.ArgumentParser, seconds_type) -> None:
                    help="wall seconds to wait for the HCU's first frames (default 30)")
     p.add_argument("--no-ui", action="store_true",
                    help="no live dashboard (it is shown only on a terminal anyway); one line per phase on stderr")
+    p.add_argument("--mf4", action="store_true",
+                   help="also write OUT/trace.mf4 and OUT/timeseries.mf4 (the plant's and the DBC's decoded physical "
+                        "signals, with units) for MDF viewers; needs the mf4 extra")
+    p.add_argument("--hcu-knowledge", default="ours", metavar="ours|linear|FILE",
+                   help="what the driver assumes of the HCU's pedal map and regeneration torques (eq. 44-48): "
+                        "ours (ecus/hcu.toml; default), linear (eq. 45, nothing known) or an HCU description "
+                        "file (harness/README.md)")
 
 
 
@@ -65,7 +72,7 @@ def _say(args, text: str) -> None:
 def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: dict) -> None:
     if getattr(plant, "dashboard", None) is not None:
         plant.dashboard.close()          # before the summary is printed below it
-    bus = {**plant.bus_summary(), **extra}
+    bus = {**plant.bus_summary(), "hcu_knowledge": str(args.hcu_knowledge), **extra}
     bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"], bus["bench_stalls"],
                                                    bus.get("relay_cpu_waits", []), bus.get("hcu_cpu_waits", []),
                                                    plant.opts.cycle_s, args.time_scale,
@@ -73,6 +80,8 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
                          completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
     write_run(out, summary, result.timeseries)
+    if getattr(args, "mf4", False):
+        _write_mf4(plant, out, result)
     print_summary(out, summary)
     if bus.get("loop") and not kept_time(bus["loop"]):
         _warn(f"the plant did not keep {args.time_scale:g}x on this machine: {missed_pct(bus['loop']):.0f} % of its "
@@ -80,12 +89,27 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
               "are the bench's, not the HCU's: run at a lower --time-scale")
 
 
+def _write_mf4(plant: PlantProcess, out: Path, result: sim.RunResult) -> None:
+    """trace.mf4 (unless the trace is one already) and timeseries.mf4 beside the run's other files."""
+    plant.trace.close()                       # complete on disk (an .mf4 trace is written now)
+    trace = plant.trace.path
+    if not is_mf4(trace):
+        convert_trace(trace, out / "trace.mf4", _warn)
+        trace = out / "trace.mf4"
+    channels = mf4_support().timeseries_mf4(out / "timeseries.mf4", sim.TIMESERIES_COLUMNS, result.timeseries, trace,
+                                            plant.contract.path, plant.started_wall, plant.realtime.time_scale)
+    _say(None, f"{trace} and {out / 'timeseries.mf4'} ({channels} channels)")
+
+
 def _plant_session(args, stack: ExitStack, port: int):
     """Check every input, then bring up the bus and the trace; all are closed by `stack`."""
     contract = BusContract(args.dbc)
     cal, opts, cycle, out = prepare_run(args)
+    cal = hcu_knowledge(cal, args.hcu_knowledge)
+    if args.mf4 or is_mf4(args.trace or Path("trace.log")):
+        mf4_support()                                 # before anything starts: one line, not a traceback at the end
     stop = StopFlag().install()
-    handle = bring_up_bus(stack, args.interface, args.channel, port)
+    handle = bring_up_bus(stack, args.interface, args.channel, port, getattr(args, "hcu_via", "embedded"))
     bus = open_bus(handle.config)
     stack.callback(bus.shutdown)
     is_socketcan = handle.config["interface"] == "socketcan"
@@ -106,7 +130,7 @@ def cmd_plant(args) -> int:
     """The plant process alone; an HCU joins the same bus by itself."""
     with ExitStack() as stack:
         plant, handle, out, stop = _plant_session(args, stack, embedded_port())
-        _say(args, f"plant on {describe(handle.config)}, waiting for an HCU (isg-hil hcu)")
+        _say(args, f"plant on {handle.where()}, waiting for an HCU (isg-hil hcu)")
         result = plant.run()
         _finish(args, plant, result, out, {})
     return 130 if stop else 0
@@ -130,7 +154,7 @@ def cmd_run(args) -> int:
         watcher = WatchProcess(out / "watch.json", waited, {"plant": os.getpid(), **waited}, SAMPLE_PERIOD_S,
                                min_wait_ms)
         stack.callback(watcher.stop)
-        _say(args, f"plant on {describe(handle.config)}, HCU pid {hcu.pid}")
+        _say(args, f"plant on {handle.where()}, HCU pid {hcu.pid}")
         result = plant.run()
         seen = watcher.stop()
         exit_code = hcu.stop()
@@ -326,7 +350,11 @@ def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
     add_bus_options(p, positive_float)
     add_bench_options(p, seconds)
     p.add_argument("--hcu-cmd", default=None, metavar="COMMAND",
-                   help="run this HCU instead of ours; it gets CAN_INTERFACE, CAN_CHANNEL and ISG_HIL_TIME_SCALE")
+                   help="run this HCU instead of ours; it gets CAN_INTERFACE, CAN_CHANNEL (CAN_CONFIG) and "
+                        "ISG_HIL_TIME_SCALE")
+    p.add_argument("--hcu-via", default="embedded", choices=HCU_VIA,
+                   help="how the HCU joins the embedded bus: embedded (this package's python-can interface; "
+                        "default) or socketcand (python-can's own client: an HCU without isg-hil)")
     p.add_argument("--hcu-priority", type=_scheduling_class, default=SchedulingClass(), metavar="CLASS",
                    help="scheduling class of the HCU process: other (default: as it starts; ours asks for "
                         "SCHED_FIFO 10 itself), fifo:N or rr:N (fifo:10 = the bench's own class)")

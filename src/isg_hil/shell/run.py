@@ -2,8 +2,10 @@
 
 `isg-hil run` is the plant process and the parent of the HCU process: ours by default
 (`python -m isg_hil.cli hcu ...`), or any command given by `--hcu-cmd`, which finds the bus in
-python-can's own environment variables (`CAN_INTERFACE`, `CAN_CHANNEL`) and the time scale in
-`ISG_HIL_TIME_SCALE`. Without vcan0 the embedded bus is started first and stopped last.
+python-can's own environment variables (`CAN_INTERFACE`, `CAN_CHANNEL`, `CAN_CONFIG`) and the time
+scale in `ISG_HIL_TIME_SCALE`. Without vcan0 the embedded bus is started first and stopped last;
+a child joins it by this package's `embedded` interface or, with `hcu_via="socketcand"`, by
+python-can's socketcand client, for an HCU that does not have isg-hil (docs/socketcand.md).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
-from isg_hil.bus.selection import needs_embedded_server, open_bus, select_bus
+from isg_hil.bus.selection import describe, needs_embedded_server, open_bus, select_bus
 from isg_hil.processes import child_setup, end
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError
 from isg_hil.shell.common import ShellError
@@ -29,10 +31,21 @@ class BusHandle:
     config: dict            # what `can.Bus(**config)` opens
     environment: dict       # what a child process needs to join the same bus
     relay_pid: int | None = None   # the embedded bus server's process, if we started it
+    socketcand: str | None = None  # its socketcand endpoint (HOST:PORT), if it serves one
+
+    def where(self) -> str:
+        """The bus as a user joins it, for the start-up line."""
+        extra = f" (socketcand {self.socketcand}, bus vcan0)" if self.socketcand else ""
+        return f"{describe(self.config)}{extra}"
 
 
-def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, port: int) -> BusHandle:
-    """Select the bus; start the embedded bus (stopped when `stack` closes) if that is the choice."""
+HCU_VIA = ("embedded", "socketcand")    # how a child HCU joins the embedded bus
+
+
+def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, port: int,
+                 hcu_via: str = "embedded") -> BusHandle:
+    """Select the bus; start the embedded bus (stopped when `stack` closes) if that is the choice.
+    `hcu_via`: the python-can interface the child HCU's environment names (`HCU_VIA`)."""
     config = select_bus(interface, channel)
     if needs_embedded_server(config):
         try:
@@ -40,7 +53,11 @@ def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, p
         except EmbeddedBusError as exc:
             hint = " (is another plant running? pass --interface/--channel)" if port else ""
             raise ShellError(f"{exc}{hint}") from None
-        return BusHandle(embedded.config, embedded.environment(), embedded.process.pid)
+        endpoint = channel_url(embedded.socketcand_port) if embedded.socketcand_port else None
+        return BusHandle(embedded.config, embedded.environment(hcu_via), embedded.process.pid, endpoint)
+    if hcu_via != "embedded":
+        raise ShellError(f"--hcu-via {hcu_via} joins the embedded bus, but this run is on {describe(config)}: "
+                         "there an HCU opens that bus itself")
     env = {"CAN_INTERFACE": config["interface"]}
     if config.get("channel") is not None:
         env["CAN_CHANNEL"] = str(config["channel"])

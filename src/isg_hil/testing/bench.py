@@ -35,6 +35,7 @@ class BenchParams:
     hcu_wait_s: float = 30.0
     variant: str = "torquesplit"
     regen: str = "reg3"
+    hcu_knowledge: str = "ours"     # what the driver assumes of the HCU under test (run_inputs.hcu_knowledge)
 
 
 # --- the bench process -------------------------------------------------------------------------
@@ -91,6 +92,7 @@ def _bench_main(conn, params: BenchParams) -> None:
     from isg_hil.bus.trace import TraceWriter
     from isg_hil.driver.scripted import pedal_script
     from isg_hil.options import RunOptions
+    from isg_hil.run_inputs import hcu_knowledge
     from isg_hil.rundir import summary_of, write_run
     from isg_hil.shell.common import StopFlag
     from isg_hil.shell.plant import PlantProcess, RealtimeOptions
@@ -100,7 +102,7 @@ def _bench_main(conn, params: BenchParams) -> None:
     try:
         stop = StopFlag().install()
         contract = BusContract(params.dbc)
-        cal = config.load_calibration(params.ecus)
+        cal = hcu_knowledge(config.load_calibration(params.ecus), params.hcu_knowledge)
         scenario = params.scenario
         opts = RunOptions(driver=scenario.driver, regen=params.regen, variant=params.variant,
                           soc_initial=scenario.soc)
@@ -118,7 +120,8 @@ def _bench_main(conn, params: BenchParams) -> None:
         bench.on_cycle = control.poll
         result = bench.run()
         summary = summary_of(result, cal, scenario.name, 1, scenario=scenario.name,
-                             completed=result.v.size == len(cycle.speed_m_s), bus=bench.bus_summary(),
+                             completed=result.v.size == len(cycle.speed_m_s),
+                             bus={**bench.bus_summary(), "hcu_knowledge": params.hcu_knowledge},
                              faults=injector.report())
         write_run(params.out, summary, result.timeseries)
         conn.send(("done", summary))

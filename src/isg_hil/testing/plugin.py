@@ -62,6 +62,12 @@ def pytest_addoption(parser):
     g.addoption("--hcu-cmd", default=None, metavar="COMMAND",
                 help="the HCU under test (default: ours); gets CAN_INTERFACE, CAN_CHANNEL, ISG_HIL_TIME_SCALE")
     g.addoption("--hcu-external", action="store_true", help="the HCU is already on the bus; start none")
+    g.addoption("--hcu-via", default="embedded", choices=("embedded", "socketcand"),
+                help="how the HCU under test joins the embedded bus: embedded (this package's python-can "
+                     "interface; default) or socketcand (python-can's own client: an HCU without isg-hil)")
+    g.addoption("--hcu-knowledge", default="ours", metavar="ours|linear|FILE",
+                help="what the bench's driver assumes of the HCU's pedal map and regeneration torques: ours "
+                     "(default), linear (eq. 45, nothing known) or an HCU description file (harness/README.md)")
     g.addoption("--hcu-priority", default="other", metavar="CLASS",
                 help="scheduling class of the HCU under test: other (default: as it starts; ours asks for "
                      "SCHED_FIFO 10 itself), fifo:N or rr:N (fifo:10 = the bench's own class)")
@@ -156,9 +162,12 @@ def requirements(pytestconfig):
 @pytest.fixture(scope="session")
 def hil(pytestconfig):
     """The bus and the contract every harness test of the session shares."""
+    from isg_hil import config
     from isg_hil.bus.codec import BusContract, ContractError
     from isg_hil.bus.embedded import embedded_port
-    from isg_hil.bus.selection import BusSelectionError, describe
+    from isg_hil.run_inputs import hcu_knowledge
+    from isg_hil.sim import SimulationError
+    from isg_hil.bus.selection import BusSelectionError
     from isg_hil.shell.common import ShellError
     from isg_hil.shell.run import bring_up_bus
     from isg_hil.testing.scenarios import ScenarioError, load_scenarios
@@ -176,13 +185,15 @@ def hil(pytestconfig):
     stack = ExitStack()
     try:
         contract = BusContract(opt("dbc"))
+        hcu_knowledge(config.load_calibration(opt("ecus")), opt("hcu_knowledge"))    # checked once, here
         scenarios = load_scenarios(opt("scenarios") or _harness_file(pytestconfig, "scenarios.toml"))
         # an external HCU joins the embedded bus on its well-known port; ours get a free one
-        handle = bring_up_bus(stack, opt("interface"), opt("channel"), embedded_port() if opt("hcu_external") else 0)
-    except (ContractError, ScenarioError, BusSelectionError, ShellError) as exc:
+        handle = bring_up_bus(stack, opt("interface"), opt("channel"), embedded_port() if opt("hcu_external") else 0,
+                              opt("hcu_via"))
+    except (ContractError, ScenarioError, BusSelectionError, ShellError, SimulationError, config.ConfigError) as exc:
         stack.close()
         pytest.exit(f"isg-hil harness: {exc}", returncode=4)
-    session = HilSession(pytestconfig, handle.config, handle.environment, describe(handle.config), contract,
+    session = HilSession(pytestconfig, handle.config, handle.environment, handle.where(), contract,
                          scenarios, opt("time_scale"), scheduling, stack)
     if handle.relay_pid:                       # the relay is part of the bench: its CPU waits are the bench's
         from isg_hil.realtime.schedstat import RunQueueWatch
@@ -301,7 +312,8 @@ class HarnessBench:
         self.stack.callback(_shutdown, view_bus)
         view = BusView(view_bus, hil.contract, scale)
         self.stack.callback(view.close)
-        params = BenchParams(hil.bus_config, hil.option("dbc"), hil.option("ecus"), sc, scale, out)
+        params = BenchParams(hil.bus_config, hil.option("dbc"), hil.option("ecus"), sc, scale, out,
+                             hcu_knowledge=hil.option("hcu_knowledge"))
         process = BenchProcess(params)
         self.stack.callback(process.stop)
         hcu = watch = None
