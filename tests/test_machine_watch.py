@@ -136,3 +136,27 @@ def test_a_run_whose_plant_did_not_keep_the_time_scale_says_so():
     assert rows["plant loop deadline misses"] == "1066613 of 1180010 steps (90.4 %), worst 1020.2 ms late"
     assert rows["bench kept the time scale"].startswith("NO: not a real-time result")
     assert dict(_bus_rows({**bus, "loop": held}))["bench kept the time scale"] == "yes"
+
+
+@pytest.mark.skipif(not __import__("isg_hil.realtime.freeze", fromlist=["permitted"]).permitted(),
+                    reason="the freeze probes need SCHED_FIFO 99 (root or RLIMIT_RTPRIO)")
+def test_a_probe_that_could_not_run_for_50_ms_reports_a_freeze_of_that_length(tmp_path):
+    """SIGSTOP stands in for a host that takes the probe's CPU away: the probe wakes 50 ms late."""
+    import signal
+
+    from isg_hil.realtime.freeze import FreezeProbes
+
+    probes = FreezeProbes(tmp_path, min_ms=5.0)
+    try:
+        time.sleep(0.3)
+        victim = probes.processes[0]
+        os.kill(victim.pid, signal.SIGSTOP)
+        time.sleep(0.05)
+        os.kill(victim.pid, signal.SIGCONT)
+        time.sleep(0.3)
+    finally:
+        seen = probes.stop()
+    long = [e for e in seen if e[2] >= 40.0]
+    assert len(long) == 1 and long[0][2] < 200.0, seen
+    assert long[0][1] - long[0][0] == pytest.approx(long[0][2] / 1e3, abs=1e-3)
+    assert not list(tmp_path.glob("freeze-*.json"))                 # read and removed

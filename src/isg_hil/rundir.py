@@ -36,8 +36,9 @@ def _causes(c: dict) -> str:
     if not c["events"]:
         return "none"
     chance = f"; by chance {c['by_chance_pct']:g} %" if "by_chance_pct" in c else ""
+    freeze = f", {c['after_machine_freeze']} after a machine freeze" if "after_machine_freeze" in c else ""
     return (f"{c['after_plant_stall']} after a plant stall, {c['after_relay_cpu_wait']} after a relay CPU wait, "
-            f"{c['after_hcu_cpu_wait']} after an HCU CPU wait, {c['unexplained']} unexplained "
+            f"{c['after_hcu_cpu_wait']} after an HCU CPU wait{freeze}, {c['unexplained']} unexplained "
             f"(stretches >= {c['min_stretch_ms']:g} ms{chance})")
 
 
@@ -58,10 +59,12 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
          "none" if worst is None else f"{len(stalls) + bus.get('bench_stalls_dropped', 0)}, "
                                       f"worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"),
     ]
-    for key, who in (("hcu_cpu_waits", "HCU"), ("relay_cpu_waits", "relay")):
+    for key, what in (("hcu_cpu_waits", "HCU CPU waits (runnable, no core)"),
+                      ("relay_cpu_waits", "relay CPU waits (runnable, no core)"),
+                      ("machine_freezes", "machine freezes (a CPU lost to every task)")):
         if key in bus:
             worst = max(bus[key], key=lambda e: e[2], default=None)
-            rows.append((f"{who} CPU waits (runnable, no core)", "none" if worst is None else
+            rows.append((what, "none" if worst is None else
                          f"{len(bus[key])}, worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"))
     if loop:
         from isg_hil.realtime.loop import kept_time, missed_pct

@@ -27,6 +27,7 @@ from isg_hil.run_inputs import hcu_knowledge, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
+from isg_hil.realtime.freeze import FreezeProbes
 from isg_hil.realtime.loop import kept_time, missed_pct
 from isg_hil.shell.overruns import explain_safe_states
 from isg_hil.shell.plant import PlantProcess, RealtimeOptions
@@ -76,7 +77,8 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"], bus["bench_stalls"],
                                                    bus.get("relay_cpu_waits", []), bus.get("hcu_cpu_waits", []),
                                                    plant.opts.cycle_s, args.time_scale,
-                                                   float(result.v.size) * plant.opts.cycle_s)
+                                                   float(result.v.size) * plant.opts.cycle_s,
+                                                   machine_freezes=bus.get("machine_freezes", []))
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
                          completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
     write_run(out, summary, result.timeseries)
@@ -154,9 +156,12 @@ def cmd_run(args) -> int:
         watcher = WatchProcess(out / "watch.json", waited, {"plant": os.getpid(), **waited}, SAMPLE_PERIOD_S,
                                min_wait_ms)
         stack.callback(watcher.stop)
+        freezes = FreezeProbes(out, 2.0 * plant.opts.cycle_s / args.time_scale * 1e3)
+        stack.callback(freezes.stop)
         _say(args, f"plant on {handle.where()}, HCU pid {hcu.pid}")
         result = plant.run()
         seen = watcher.stop()
+        froze = freezes.stop()
         exit_code = hcu.stop()
         first_cycle_s = plant.cycle.duration_s / args.repeat if args.repeat > 1 else None
         _finish(args, plant, result, out, {
@@ -164,7 +169,9 @@ def cmd_run(args) -> int:
             "memory": memory_summary(seen.get("memory", {}), MEMORY_PERIOD_S, plant.started_wall, args.time_scale,
                                      first_cycle_s, plant.ended_wall),
             **{f"{name}_cpu_waits": in_simulated_time(episodes, plant.started_wall, args.time_scale)
-               for name, episodes in seen.get("waits", {}).items()}})
+               for name, episodes in seen.get("waits", {}).items()},
+            **({"machine_freezes": in_simulated_time(froze, plant.started_wall, args.time_scale)}
+               if freezes.running else {})})
     return 130 if stop else 0
 
 

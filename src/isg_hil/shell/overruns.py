@@ -2,7 +2,8 @@
 
 A peer timeout (3 missed cycles) on a shared machine is often not the HCU's fault: the plant process
 itself started late (`bus.bench_stalls`, runs of plant steps 1 ms or more late), the relay waited for
-a CPU (`bus.relay_cpu_waits`), or the HCU was ready to send and waited for one (`bus.hcu_cpu_waits`).
+a CPU (`bus.relay_cpu_waits`), the HCU was ready to send and waited for one (`bus.hcu_cpu_waits`), or
+a CPU was unavailable to every task (`bus.machine_freezes`: the host took it, `realtime.freeze`).
 An event counts as the machine's when such a stretch of at least two HCU cycles of wall time began
 before the plant entered its safe state and ended (its lateness caught up in simulated time) at most
 the timeout window earlier. `by_chance_pct` is the share of the run's timeline that the same rule
@@ -45,10 +46,12 @@ def _inside(t: np.ndarray, spans: np.ndarray) -> np.ndarray:
 
 
 def explain_safe_states(events, stalls, relay_waits, hcu_waits, hcu_cycle_s: float, time_scale: float,
-                        duration_s: float | None = None, min_cycles: float = MIN_STRETCH_CYCLES) -> dict:
+                        duration_s: float | None = None, min_cycles: float = MIN_STRETCH_CYCLES,
+                        machine_freezes=()) -> dict:
     """Count the safe-state `events` ([entered, left], simulated s) that follow a plant stall, a relay
-    or an HCU CPU wait ([t_from, t_to, ms], simulated s) of at least `min_cycles` HCU cycles of wall
-    time; each event is put down to the first of these that explains it."""
+    or an HCU CPU wait, or a freeze of a CPU (`realtime.freeze`) ([t_from, t_to, ms], simulated s) of
+    at least `min_cycles` HCU cycles of wall time; each event is put down to the first of these that
+    explains it."""
     min_ms = min_cycles * hcu_cycle_s / time_scale * 1e3
     window = (TIMEOUT_CYCLES + WINDOW_SLACK_CYCLES) * hcu_cycle_s
     t = np.array([e[0] for e in events], dtype=float)
@@ -58,7 +61,8 @@ def explain_safe_states(events, stalls, relay_waits, hcu_waits, hcu_cycle_s: flo
     chance = np.zeros(grid.shape, dtype=bool) if grid is not None else None
     for name, stretches, catch_up in (("after_plant_stall", stalls, time_scale),
                                       ("after_relay_cpu_wait", relay_waits, 0.0),
-                                      ("after_hcu_cpu_wait", hcu_waits, 0.0)):
+                                      ("after_hcu_cpu_wait", hcu_waits, 0.0),
+                                      ("after_machine_freeze", machine_freezes, 0.0)):
         spans = _covered(stretches, min_ms, window, catch_up)
         hit = _inside(t, spans) & left
         out[name] = int(hit.sum())

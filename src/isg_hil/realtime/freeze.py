@@ -1,0 +1,119 @@
+"""Whether the machine itself froze: a CPU that no task of this system could use for a while.
+
+On a shared virtual machine the host may take a virtual CPU away for milliseconds, and the kernel
+itself may keep a CPU in a long section with preemption off. Every task on that CPU stops, but
+none of them waits on a run queue (nothing of the guest ran instead), and steal time is not
+reported where the hypervisor does not export it (this project's CI machines: /proc/stat's steal
+column stays at 0). A gap in an HCU's frames that its run-queue wait (`realtime.schedstat`) does
+not explain may be such a freeze.
+
+A probe pinned to each CPU at the highest real-time priority (SCHED_FIFO 99, above the bench's 10)
+sleeps `PERIOD_S` at a time and measures how late it wakes. No task can hold it off, so a wake
+N ms late means that CPU was unavailable to every task for about N ms. It costs each CPU one short
+wake-up every 2 ms. Without permission for SCHED_FIFO 99 it does not run (a normal-priority probe
+would measure run-queue waits, not freezes).
+
+    python -m isg_hil.realtime.freeze --cpu N --out FILE [--min-ms M]   # until SIGTERM
+
+writes [[wall_from, wall_to, ms], ...] to FILE.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from isg_hil.processes import child_setup, end
+
+PERIOD_S = 0.002
+PRIORITY = 99
+READY = "probing"
+
+
+def permitted() -> bool:
+    """Whether this process may use SCHED_FIFO 99 and CPU affinity (Linux, root or RLIMIT_RTPRIO)."""
+    if not (hasattr(os, "sched_setscheduler") and hasattr(os, "sched_setaffinity")):
+        return False
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= PRIORITY
+
+
+def probe(cpu: int, min_ms: float, stop) -> list[list[float]]:
+    """Wake every PERIOD_S on `cpu` until `stop()`; the wakes `min_ms` or more late, as
+    [wall when due, wall at the wake, ms late]."""
+    episodes = []
+    due = time.monotonic() + PERIOD_S
+    while not stop():
+        delay = due - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        now, wall = time.monotonic(), time.time()
+        late = now - due
+        if late * 1e3 >= min_ms:
+            episodes.append([round(wall - late, 6), round(wall, 6), round(late * 1e3, 3)])
+        due = max(due + PERIOD_S, now + 0.5 * PERIOD_S)      # a freeze is measured once, not caught up
+    return episodes
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m isg_hil.realtime.freeze")
+    p.add_argument("--cpu", type=int, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--min-ms", type=float, default=1.0)
+    args = p.parse_args(argv)
+    os.sched_setaffinity(0, {args.cpu})
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PRIORITY))
+    done = []
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+        signal.signal(sig, lambda *_: done.append(True))
+    print(READY, flush=True)
+    episodes = probe(args.cpu, args.min_ms, lambda: bool(done))
+    tmp = args.out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(episodes))
+    os.replace(tmp, args.out)
+    return 0
+
+
+class FreezeProbes:
+    """One probe per CPU this process may use, each a process of its own; `stop()` gives every
+    freeze seen, [wall_from, wall_to, ms], in time order ([] where probes are not permitted)."""
+
+    def __init__(self, out_dir: Path, min_ms: float):
+        self.files, self.processes = [], []
+        self.running = permitted()
+        if not self.running:
+            return
+        for cpu in sorted(os.sched_getaffinity(0)):
+            out = Path(out_dir) / f"freeze-cpu{cpu}.json"
+            process = subprocess.Popen([sys.executable, "-m", "isg_hil.realtime.freeze", "--cpu", str(cpu),
+                                        "--out", str(out), "--min-ms", repr(min_ms)], stdout=subprocess.PIPE,
+                                       stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+                                       preexec_fn=child_setup())
+            self.files.append(out)
+            self.processes.append(process)
+        for process in self.processes:
+            process.stdout.readline()                  # READY: it is pinned and at its priority
+
+    def stop(self) -> list[list[float]]:
+        seen = []
+        for process, out in zip(self.processes, self.files):
+            end(process)
+            try:
+                seen += json.loads(out.read_text())
+                out.unlink()
+            except (OSError, ValueError):
+                pass
+        self.processes = []
+        return sorted(seen)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
