@@ -206,15 +206,35 @@ def without_isg_hil(script: Path) -> str:
     return f"{sys.executable} -I -S {ROOT / 'tests' / 'hcus' / 'isolated.py'} {sysconfig.get_paths()['purelib']} {script}"
 
 
-def test_an_hcu_with_only_python_can_passes_through_the_socketcand_endpoint(tmp_path):
+@pytest.fixture(scope="module")
+def plain_hcu_runs(tmp_path_factory):
+    """Two nested harness runs at 1x against the plain HCU through the socketcand endpoint, side by side
+    (two benches at 1x leave the cores idle most of the time; four, with -n 3 beside it, failed once):
+    the driver told the HCU's description, and told ours."""
+    runs = {}
+    for knowledge, selection in (("described", PLAIN_SELECTION), ("ours", PLAIN_SELECTION[2:])):
+        where = tmp_path_factory.mktemp(f"plain-{knowledge}")
+        junit, out = where / "junit.xml", where / "results"
+        spec = str(PLAIN.with_suffix(".toml")) if knowledge == "described" else "ours"
+        command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selection, "--time-scale", "1",
+                   "--harness-out", str(out), "--junitxml", str(junit), "--hcu-cmd", without_isg_hil(PLAIN),
+                   "--hcu-via", "socketcand", "--hcu-knowledge", spec]
+        runs[knowledge] = (subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                            text=True), junit)
+    done = {}
+    for knowledge, (proc, junit) in runs.items():
+        output, _ = proc.communicate(timeout=600)
+        done[knowledge] = (subprocess.CompletedProcess(proc.args, proc.returncode, output, ""), junit)
+    return done
+
+
+def test_an_hcu_with_only_python_can_passes_through_the_socketcand_endpoint(plain_hcu_runs):
     """An HCU written from the DBC alone (python-can and cantools, isg_hil refused at import) joins the
     embedded bus through python-can's own socketcand client, and passes REQ-COM-1/2 and REQ-FUN-1 at
     1x, the bench's driver told of its linear pedal map and its regeneration (tests/hcus/plain_hcu.toml)."""
-    proc, junit, out = run_harness(tmp_path, PLAIN_SELECTION, without_isg_hil(PLAIN), scale="1",
-                                   extra=["--hcu-via", "socketcand", "--hcu-knowledge", str(PLAIN.with_suffix(".toml")),
-                                          "-n", "3"])
+    proc, junit = plain_hcu_runs["described"]
     judged(proc)
-    output = proc.stdout + proc.stderr
+    output = proc.stdout
     assert proc.returncode == 0, output[-3000:]
     assert "3 tests: 3 passed" in output, output[-3000:]
     cases = list(ET.parse(junit).getroot().iter("testcase"))
@@ -229,12 +249,10 @@ def test_the_python_can_only_hcu_cannot_import_isg_hil():
     assert probe.stdout.split() == ["can", "cantools", "refused:", "isg_hil"], probe.stdout
 
 
-def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sake(tmp_path):
+def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sake(plain_hcu_runs):
     """The same HCU, the bench's driver assuming our pedal map and regeneration (the default): it
     presses too little for the plain HCU's linear map and REQ-FUN-1 fails (measured: 18.8 km/h by
     12 s), which the description file above avoids. The knowledge is an input that matters."""
-    proc, _, _ = run_harness(tmp_path, PLAIN_SELECTION[2], without_isg_hil(PLAIN), scale="1",
-                             extra=["--hcu-via", "socketcand", "--hcu-knowledge", "ours"])
+    proc, _ = plain_hcu_runs["ours"]
     judged(proc)
-    output = proc.stdout + proc.stderr
-    assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in output, output[-3000:]
+    assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in proc.stdout, proc.stdout[-3000:]
