@@ -185,18 +185,22 @@ def bench_socketcand(frames: int, latency_frames: int) -> dict:
         return out
 
     with start_embedded_bus(0) as server:
-        native, other = can.Bus(**server.config), can.Bus(**server.config)
+        native = can.Bus(**server.config)
         sc = can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=server.socketcand_port,
                      tcp_tune=True)
+        other = None
         try:
             time.sleep(2 * RelayServer.JOIN_HOLD_S)
             to_sc = throughput(native, sc)
             from_sc = throughput(sc, native)
             l_sc = _percentiles(latency(native, sc))
+            other = can.Bus(**server.config)                # joined now: no backlog of the bursts above
+            time.sleep(0.1)
             l_native = _percentiles(latency(native, other))
         finally:
             for bus in (native, other, sc):
-                bus.shutdown()
+                if bus is not None:
+                    bus.shutdown()
     return {"socketcand_frames_per_s": to_sc, "socketcand_send_frames_per_s": from_sc,
             "socketcand_latency_us_p50": l_sc[0], "socketcand_latency_us_p99": l_sc[1],
             "embedded_latency_us_p50": l_native[0], "embedded_latency_us_p99": l_native[1]}
@@ -221,12 +225,18 @@ def bench_roundtrip(seconds: float) -> dict:
         try:
             k, sent_at = 0, None
             start = time.perf_counter()
-            end = time.monotonic() + seconds + 3.0
+            # measured from 1 s after the HCU's first command (it loads its compiled model first)
+            answering, end = None, time.monotonic() + 60.0
             while time.monotonic() < end:
                 due = start + k * 0.01
                 while (left := due - time.perf_counter()) > 0:      # receive until the next send is due
                     msg = bus.recv(left)
-                    if msg is None or msg.arbitration_id not in command_ids or k <= 300:
+                    if msg is None or msg.arbitration_id not in command_ids:
+                        continue
+                    if answering is None:
+                        answering = time.monotonic()
+                        end = answering + 1.0 + seconds
+                    if time.monotonic() < answering + 1.0:
                         continue
                     latency.append(time.time() - msg.timestamp)
                     if sent_at is not None and msg.arbitration_id == first_command:

@@ -92,7 +92,7 @@ def write_trace(frames: list, path: Path) -> int:
     return len(frames)
 
 
-UNIT_SUFFIXES = (("_kmh", "km/h"), ("_rpm", "rpm"), ("_Nm", "N m"), ("_rad_s", "rad/s"), ("_g_s", "g/s"),
+UNIT_SUFFIXES = (("_kmh", "km/h"), ("_rpm", "rpm"), ("_Nm", "Nm"), ("_rad_s", "rad/s"), ("_g_s", "g/s"),
                  ("_N", "N"), ("_s", "s"))
 FRACTIONS = {"alpha": "1", "beta": "1", "soc": "1"}
 
