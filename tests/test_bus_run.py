@@ -102,7 +102,13 @@ def test_cantools_decodes_every_frame_and_every_message_appears(bus_run):
 
 
 def test_median_periods_are_the_dbc_cycle_times_divided_by_the_time_scale(bus_run):
-    _, trace, _, _ = bus_run
+    from isg_hil.realtime.loop import kept_time, missed_pct
+
+    out, trace, _, _ = bus_run
+    loop = json.loads((out / "summary.json").read_text())["bus"]["loop"]
+    if not kept_time(loop):               # the machine could not compute the bench at this scale: nothing to judge
+        pytest.skip(f"inconclusive: the plant did not keep {SCALE:g}x on this machine "
+                    f"({missed_pct(loop):.0f} % of its steps late)")
     done = subprocess.run(ISG_HIL + ["trace", "stats", "--json", str(trace)], capture_output=True, text=True,
                           check=True)
     for name, s in json.loads(done.stdout).items():

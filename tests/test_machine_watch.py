@@ -63,11 +63,13 @@ def test_safe_state_events_are_put_down_to_the_stall_that_preceded_them():
     stalls = [[10.0, 10.01, 5.0], [50.0, 50.0, 0.5]]       # 5 ms wall at 10x = 5 HCU cycles; 0.5 ms: too short
     waits = [[80.0, 80.1, 3.0]]
     events = [[10.05, 10.1], [50.03, 50.04], [80.12, 80.2], [200.0, 200.01]]
-    c = explain_safe_states(events, stalls, [], waits, 0.01, 10.0, duration_s=1000.0, min_cycles=1.0)
+    freezes = [[199.98, 199.99, 2.0]]                          # a CPU lost to every task for 2 ms wall
+    c = explain_safe_states(events, stalls, [], waits, 0.01, 10.0, duration_s=1000.0, min_cycles=1.0,
+                            machine_freezes=freezes)
     assert c["by_chance_pct"] < 1.0
     del c["by_chance_pct"]
     assert c == {"events": 4, "after_plant_stall": 1, "after_relay_cpu_wait": 0, "after_hcu_cpu_wait": 1,
-                 "unexplained": 2, "min_stretch_ms": 1.0}
+                 "after_machine_freeze": 1, "unexplained": 1, "min_stretch_ms": 1.0}
     assert explain_safe_states(events, stalls, [], waits, 0.01, 10.0)["after_plant_stall"] == 1   # 2 cycles: 2 ms
 
 
