@@ -58,8 +58,9 @@ def hcu_children(parent_pid: int) -> list[int]:
 def bus_run(tmp_path_factory):
     """`isg-hil run` over 0-200 s at time scale 10 (the issue's command), watched from outside while it runs.
 
-    On this 2-core machine 10x holds with SCHED_FIFO for the three processes (the default where
-    permitted); README, "The bus", gives the figures."""
+    On this 2-core machine 10x held with SCHED_FIFO for the three processes (the default where
+    permitted) on earlier days; on a slow day (2026-12-16) the plant fell 2.5 s behind, and what
+    depends on the time scale is then inconclusive, not failed. README, "The bus", gives the figures."""
     print(f"bus run at time scale {SCALE:g}" + ("" if SCALE == 10.0 else " (SCHED_FIFO not permitted here)"))
     base = tmp_path_factory.mktemp("bus")
     out, trace = base / "D", base / "T.log"

@@ -16,12 +16,14 @@ fi
 OUT=runs/vcan-check
 rm -rf "$OUT"; mkdir -p "$OUT"
 SCALE=${VCAN_CHECK_TIME_SCALE:-0.25}   # 0.5 completed with 126 timeouts in 30 s; 0.25: none
+# the HCU may take minutes to start in the guest: `import can` alone takes 25 s there once asammdf
+# (the mf4 extra) is installed, which python-can imports eagerly (6 s without); 120 s was overrun
 set +e
 "$VM" sh -c "
   candump -L vcan0 > $OUT/candump.log 2>$OUT/candump.err &
   C=\$!
   .venv/bin/python -m isg_hil.cli run --interface socketcan --channel vcan0 --cycle nedc --from 0 --to 30 \
-      --time-scale $SCALE --hcu-wait 120 --trace $OUT/trace.log --out $OUT --no-ui
+      --time-scale $SCALE --hcu-wait 300 --trace $OUT/trace.log --out $OUT --no-ui
   R=\$?
   sleep 0.5; kill \$C
   exit \$R
