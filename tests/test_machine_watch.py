@@ -162,3 +162,12 @@ def test_a_probe_that_could_not_run_for_50_ms_reports_a_freeze_of_that_length(tm
     assert len(long) == 1 and long[0][2] < 200.0, seen
     assert long[0][1] - long[0][0] == pytest.approx(long[0][2] / 1e3, abs=1e-3)
     assert not list(tmp_path.glob("freeze-*.json"))                 # read and removed
+
+
+def test_a_probe_that_costs_its_cpu_too_much_gives_up_rather_than_starve_the_bench(monkeypatch):
+    from isg_hil.realtime import freeze
+
+    monkeypatch.setattr(freeze, "MAX_CPU_SHARE", 0.0)          # any cost is too much: as in a slow guest
+    until = time.monotonic() + 3.0
+    assert freeze.probe(0, 5.0, lambda: time.monotonic() > until) is None
+    assert time.monotonic() < until                             # it stopped after its first second

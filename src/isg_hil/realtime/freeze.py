@@ -15,7 +15,8 @@ would measure run-queue waits, not freezes).
 
     python -m isg_hil.realtime.freeze --cpu N --out FILE [--min-ms M]   # until SIGTERM
 
-writes [[wall_from, wall_to, ms], ...] to FILE.
+writes [[wall_from, wall_to, ms], ...] to FILE, or null if the probe gave up because it cost its
+CPU more than MAX_CPU_SHARE (a slow guest, e.g. the vcan VM: it stops rather than starve the bench).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from isg_hil.processes import child_setup, end
 PERIOD_S = 0.002
 PRIORITY = 99
 READY = "probing"
+MAX_CPU_SHARE = 0.02        # a probe that costs its CPU more than this (a slow guest) stops: it must not starve the bench
 
 
 def permitted() -> bool:
@@ -46,12 +48,18 @@ def permitted() -> bool:
     return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= PRIORITY
 
 
-def probe(cpu: int, min_ms: float, stop) -> list[list[float]]:
+def probe(cpu: int, min_ms: float, stop) -> list[list[float]] | None:
     """Wake every PERIOD_S on `cpu` until `stop()`; the wakes `min_ms` or more late, as
-    [wall when due, wall at the wake, ms late]."""
+    [wall when due, wall at the wake, ms late]. None if the probe cost more than MAX_CPU_SHARE of
+    its CPU over a second (then it stopped at once: at SCHED_FIFO 99 it would take the CPU)."""
     episodes = []
     due = time.monotonic() + PERIOD_S
+    window_wall, window_cpu = time.monotonic(), time.thread_time()
     while not stop():
+        if time.monotonic() - window_wall >= 1.0:
+            if (time.thread_time() - window_cpu) / (time.monotonic() - window_wall) > MAX_CPU_SHARE:
+                return None
+            window_wall, window_cpu = time.monotonic(), time.thread_time()
         delay = due - time.monotonic()
         if delay > 0:
             time.sleep(delay)
@@ -76,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: done.append(True))
     print(READY, flush=True)
     episodes = probe(args.cpu, args.min_ms, lambda: bool(done))
+    while episodes is None and not done:          # gave up: wait to be stopped, costing nothing
+        signal.pause()
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text(json.dumps(episodes))
     os.replace(tmp, args.out)
@@ -103,16 +113,21 @@ class FreezeProbes:
             process.stdout.readline()                  # READY: it is pinned and at its priority
 
     def stop(self) -> list[list[float]]:
+        """What the probes saw; `running` is False afterwards if one of them gave up (too costly)."""
         seen = []
         for process, out in zip(self.processes, self.files):
             end(process)
             try:
-                seen += json.loads(out.read_text())
+                found = json.loads(out.read_text())
                 out.unlink()
             except (OSError, ValueError):
-                pass
+                continue
+            if found is None:
+                self.running = False
+            else:
+                seen += found
         self.processes = []
-        return sorted(seen)
+        return sorted(seen) if self.running else []
 
 
 if __name__ == "__main__":
