@@ -35,7 +35,7 @@ from isg_hil.processes import child_setup, end
 PERIOD_S = 0.002
 PRIORITY = 99
 READY = "probing"
-MAX_CPU_SHARE = 0.02        # a probe that costs its CPU more than this (a slow guest) stops: it must not starve the bench
+MAX_CPU_SHARE = 0.05        # a probe that costs its CPU more than this (a slow guest) stops: it must not starve the bench
 
 
 def permitted() -> bool:
