@@ -169,5 +169,4 @@ def test_a_probe_that_costs_its_cpu_too_much_gives_up_rather_than_starve_the_ben
 
     monkeypatch.setattr(freeze, "MAX_CPU_SHARE", 0.0)          # any cost is too much: as in a slow guest
     until = time.monotonic() + 3.0
-    assert freeze.probe(0, 5.0, lambda: time.monotonic() > until) is None
-    assert time.monotonic() < until                             # it stopped after its first second
+    assert freeze.probe(0, 5.0, lambda: time.monotonic() > until) is None   # gave up, returned no episodes

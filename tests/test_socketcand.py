@@ -12,6 +12,8 @@ from isg_hil.bus import socketcand
 from isg_hil.bus.embedded import start_embedded_bus
 from isg_hil.bus.wire import FLAG_EXTENDED, FLAG_REMOTE, RECORD
 
+from test_embedded_bus import drain
+
 BURST = 5_000
 
 
@@ -33,15 +35,6 @@ def quiet_socketcand_client():
 
 def client(server) -> can.BusABC:
     return can.Bus(interface="socketcand", channel="vcan0", host="127.0.0.1", port=server.socketcand_port, tcp_tune=True)
-
-
-def drain(bus, n, timeout_s=20.0):
-    got, deadline = [], time.monotonic() + timeout_s
-    while len(got) < n and time.monotonic() < deadline:
-        msg = bus.recv(0.5)
-        if msg is not None:
-            got.append(msg)
-    return got
 
 
 def test_the_handshake_and_the_errors_are_socketcand_s():
