@@ -82,7 +82,7 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
                          completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
     write_run(out, summary, result.timeseries)
-    if getattr(args, "mf4", False):
+    if args.mf4:
         _write_mf4(plant, out, result)
     print_summary(out, summary)
     if bus.get("loop") and not kept_time(bus["loop"]):
@@ -108,7 +108,7 @@ def _plant_session(args, stack: ExitStack, port: int):
     contract = BusContract(args.dbc)
     cal, opts, cycle, out = prepare_run(args)
     cal = hcu_knowledge(cal, args.hcu_knowledge)
-    if args.mf4 or is_mf4(args.trace or Path("trace.log")):
+    if args.mf4 or (args.trace is not None and is_mf4(args.trace)):
         mf4_support()                                 # before anything starts: one line, not a traceback at the end
     stop = StopFlag().install()
     handle = bring_up_bus(stack, args.interface, args.channel, port, getattr(args, "hcu_via", "embedded"))
@@ -152,11 +152,12 @@ def cmd_run(args) -> int:
         waited = {"hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
         # a sample counts when a thread waited two HCU cycles of wall time in it (at most half a sample):
         # a shorter wait cannot starve a receiver, and a loaded host gives every process short ones
-        min_wait_ms = counted_wait_ms(2.0 * plant.opts.cycle_s / args.time_scale * 1e3)
+        two_cycles_ms = 2.0 * plant.opts.cycle_s / args.time_scale * 1e3
+        min_wait_ms = counted_wait_ms(two_cycles_ms)
         watcher = WatchProcess(out / "watch.json", waited, {"plant": os.getpid(), **waited}, SAMPLE_PERIOD_S,
                                min_wait_ms)
         stack.callback(watcher.stop)
-        freezes = FreezeProbes(out, 2.0 * plant.opts.cycle_s / args.time_scale * 1e3)
+        freezes = FreezeProbes(out, two_cycles_ms)
         stack.callback(freezes.stop)
         _say(args, f"plant on {handle.where()}, HCU pid {hcu.pid}")
         result = plant.run()
