@@ -5,21 +5,21 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
-SPEED_TOLERANCE_KMH = 2.0       # UNECE R83: +-2 km/h ...
-TIME_TOLERANCE_S = 1.0          # ... and +-1 s
+TIME_TOLERANCE_S = 1.0          # every cycle's regulation: +-1 s (the speed tolerance is the cycle's)
 PEDAL_PRESSED = 0.005           # a pedal counts as pressed above 0.5 % travel (the drivers use it too)
 
 
-def tolerance_band(v_target_kmh: np.ndarray, sample_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) of the regulation's band: min/max target over [t-1 s, t+1 s], widened by 2 km/h."""
+def tolerance_band(v_target_kmh: np.ndarray, sample_s: float, speed_kmh: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of the regulation's band: min/max target over [t-1 s, t+1 s], widened by the
+    cycle's speed tolerance (`DriveCycle.tolerance_kmh`: 2 km/h for R83 and GTR 15, 2 mph for the EPA)."""
     width = 2 * int(round(TIME_TOLERANCE_S / sample_s)) + 1
-    low = minimum_filter1d(v_target_kmh, width, mode="nearest") - SPEED_TOLERANCE_KMH
-    high = maximum_filter1d(v_target_kmh, width, mode="nearest") + SPEED_TOLERANCE_KMH
+    low = minimum_filter1d(v_target_kmh, width, mode="nearest") - speed_kmh
+    high = maximum_filter1d(v_target_kmh, width, mode="nearest") + speed_kmh
     return low, high
 
 
-def outside_tolerance_s(v_target_kmh: np.ndarray, v_kmh: np.ndarray, sample_s: float) -> float:
-    low, high = tolerance_band(v_target_kmh, sample_s)
+def outside_tolerance_s(v_target_kmh: np.ndarray, v_kmh: np.ndarray, sample_s: float, speed_kmh: float) -> float:
+    low, high = tolerance_band(v_target_kmh, sample_s, speed_kmh)
     return float(np.count_nonzero((v_kmh < low) | (v_kmh > high)) * sample_s)
 
 
@@ -93,7 +93,8 @@ def summarise(result, mass_kg: float, fuel_density_kg_per_L: float, cycle_name: 
         "speed_error_kmh": {
             "rms": float(np.sqrt(np.mean(error ** 2))),
             "max_abs": float(np.max(np.abs(error))),
-            "outside_tolerance_s": outside_tolerance_s(v_t, v, dt),
+            "outside_tolerance_s": outside_tolerance_s(v_t, v, dt, r.cycle.tolerance_kmh),
+            "tolerance_kmh": r.cycle.tolerance_kmh,
         },
         "pedal": {"switches": switches, "switches_per_min": switches / (duration / 60.0)},
         "energy_kJ": {

@@ -59,6 +59,17 @@ def run_metadata(path: Path) -> dict:
         return {}
 
 
+def band_tolerance_kmh(path: Path) -> float:
+    """The speed tolerance of the run's cycle (summary.json), R83's 2 km/h for a run that does not say."""
+    from isg_hil.cycles import CYCLES
+
+    meta = run_metadata(path)
+    stated = meta.get("speed_error_kmh", {}).get("tolerance_kmh")
+    if stated is not None:
+        return float(stated)
+    return CYCLES[meta["cycle"]].tolerance_kmh if meta.get("cycle") in CYCLES else CYCLES["nedc"].tolerance_kmh
+
+
 def timeseries_from_trace(trace: Path, time_scale: float | None = None, dbc: Path | None = None,
                           sample_s: float = 0.05, warn=None) -> dict[str, np.ndarray]:
     """The columns of `timeseries.csv` that the bus carries, decoded from a trace and sampled every
@@ -124,8 +135,9 @@ def plot_run(run_dir: Path, out_dir: Path | None = None, formats: tuple[str, ...
     fig, axes = plt.subplots(4, 1, figsize=(11, 10), sharex=True, constrained_layout=True)
     ax = axes[0]
     if has_target:
-        low, high = tolerance_band(ts["v_target_kmh"], sample)
-        ax.fill_between(t, low, high, color="0.88", label="tolerance band (±2 km/h, ±1 s)")
+        tolerance = band_tolerance_kmh(run_dir)
+        low, high = tolerance_band(ts["v_target_kmh"], sample, tolerance)
+        ax.fill_between(t, low, high, color="0.88", label=f"tolerance band (±{tolerance:.3g} km/h, ±1 s)")
         ax.plot(t, ts["v_target_kmh"], "k--", lw=1.6, label="target")
     ax.plot(t, ts["v_kmh"], "C0", lw=1.0, label="actual" if has_target else "actual (from the trace; no target on the bus)")
     ax.set_ylabel("vehicle speed (km/h)")

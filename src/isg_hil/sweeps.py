@@ -82,7 +82,7 @@ def _cycle_and_band(name: str, cycle_s: float, repeat: int, t_from, t_to):
     from isg_hil.cycles import load_cycle
 
     cycle = load_cycle(name, cycle_s, repeat, t_from, t_to)
-    return cycle, metrics.tolerance_band(cycle.speed_m_s * 3.6, cycle_s)
+    return cycle, metrics.tolerance_band(cycle.speed_m_s * 3.6, cycle_s, cycle.tolerance_kmh)
 
 
 def run_point(point: SweepPoint) -> dict:

@@ -1,9 +1,12 @@
 """A drive cycle: target speed, the driver's gear selection and the clutch-disengaged periods.
 
 A cycle is composed of segment tables (`data/<name>.csv`): within a segment the speed changes
-linearly. The gear column is the schedule of UNECE R83 Annex 4a (`docs/cycles.md`): ``n`` = gear n with the clutch
-engaged, ``PM`` = neutral with the clutch engaged, ``Kn`` = gear n selected with the clutch
-disengaged, ``GC`` = a gear change with the clutch disengaged (the next gear is being selected).
+linearly. The gear column (`docs/cycles.md`): ``n`` = gear n with the clutch engaged, ``PM`` =
+neutral with the clutch engaged, ``Kn`` = gear n selected with the clutch disengaged, ``GC`` = a
+gear change with the clutch disengaged (the next gear is being selected). The NEDC's schedule is
+UNECE R83 Annex 4a; the WLTC's and the US cycles' come from the GTR 15 gearshift calculation for
+this car (`tools/cycles/make_cycles.py`, which wrote those tables). Each cycle carries the speed
+tolerance of its regulation; the time tolerance is +-1 s for all of them.
 """
 
 from __future__ import annotations
@@ -15,10 +18,28 @@ from importlib import resources
 
 import numpy as np
 
-CYCLES: dict[str, list[str]] = {
-    "nedc": ["ece15"] * 4 + ["eudc"],
-    "ece15": ["ece15"],
-    "eudc": ["eudc"],
+KMH_PER_MPH = 1.609344
+
+
+@dataclass(frozen=True)
+class CycleSpec:
+    tables: list[str]
+    tolerance_kmh: float       # the speed tolerance of the band (the time tolerance is +-1 s)
+    regulation: str
+
+
+R83 = CycleSpec([], 2.0, "UNECE R83 / R101: +-2 km/h, +-1 s")
+GTR15 = CycleSpec([], 2.0, "GTR 15 / Regulation (EU) 2017/1151: +-2 km/h, +-1 s")
+EPA = CycleSpec([], 2.0 * KMH_PER_MPH, "40 CFR 86.115: +-2 mph, +-1 s")
+
+CYCLES: dict[str, CycleSpec] = {
+    "nedc": replace(R83, tables=["ece15"] * 4 + ["eudc"]),
+    "ece15": replace(R83, tables=["ece15"]),
+    "eudc": replace(R83, tables=["eudc"]),
+    "wltc3b": replace(GTR15, tables=["wltc3b"]),
+    "udds": replace(EPA, tables=["udds"]),
+    "hwfet": replace(EPA, tables=["hwfet"]),
+    "us06": replace(EPA, tables=["us06"]),
 }
 
 
@@ -47,6 +68,7 @@ class DriveCycle:
     clutch_open: np.ndarray
     gear_change: np.ndarray   # inside a GC segment (the driver is shifting)
     repeat_length: int        # samples of one repeat (for per-repeat figures)
+    tolerance_kmh: float = 2.0    # the regulation's speed tolerance (`CycleSpec`)
 
     @property
     def duration_s(self) -> float:
@@ -110,8 +132,9 @@ def load_cycle(name: str = "nedc", dt: float = 0.01, repeat: int = 1,
     """Sample cycle `name` every `dt` seconds, cut to [t_from, t_to] and repeated `repeat` times."""
     if name not in CYCLES:
         raise CycleError(f"unknown cycle '{name}' (known: {', '.join(sorted(CYCLES))})")
-    segments = [seg for table in CYCLES[name] for seg in _read_segments(table)]
-    return sample_segments(name, segments, dt, repeat, t_from, t_to)
+    spec = CYCLES[name]
+    segments = [seg for table in spec.tables for seg in _read_segments(table)]
+    return replace(sample_segments(name, segments, dt, repeat, t_from, t_to), tolerance_kmh=spec.tolerance_kmh)
 
 
 def sample_segments(name: str, segments: list[Segment], dt: float = 0.01, repeat: int = 1,

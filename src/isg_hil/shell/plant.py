@@ -293,7 +293,7 @@ class PlantProcess:
         from isg_hil.units import RPM
 
         if not hasattr(self, "_band"):
-            self._band = tolerance_band(self.cycle.speed_m_s * 3.6, self.opts.cycle_s)
+            self._band = tolerance_band(self.cycle.speed_m_s * 3.6, self.opts.cycle_s, self.cycle.tolerance_kmh)
         st = self.state
         clock = self.clock
         recent = clock.lateness.recent(int(1.0 / clock.period)) * 1e6
