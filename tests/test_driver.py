@@ -1,10 +1,14 @@
 import dataclasses
+import json
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-from isg_hil import metrics, sim
+from isg_hil import config, metrics, sim
 from isg_hil.cycles import load_cycle
 from isg_hil.driver.knowledge import known_pedal_travel, thresholds
+from isg_hil.driver.rule_based import lookahead_target
 from isg_hil.hcu.pedal import pedal_map
 from isg_hil.options import RunOptions
 from isg_hil.plant.vehicle import road_load
@@ -50,3 +54,42 @@ def test_every_u_law_drives_the_first_ece_hill(cal, law):
     tolerance = 0.05 if law in ("speed", "2dof") else 0.15
     assert s["distance_km"] * 1000 == pytest.approx(cycle.distance_m, rel=tolerance)   # ECE-15's first hill
     assert s["speed_error_kmh"]["max_abs"] < 6.0
+
+
+def _target_params(cal, steps, decay=1.0):
+    cal = config.with_overrides(cal, {"driver.lookahead.steps": steps, "driver.lookahead.step_decay": decay}, "test")
+    return sim.Records.of(cal, RunOptions()).params[0]
+
+
+def test_one_step_lookahead_point_is_the_papers_v_d_t_plus_t_ad(cal):
+    p = _target_params(cal, 1)
+    speed = np.linspace(0.0, 20.0, 1001)
+    n_ad = int(p["n_ad"])
+    assert lookahead_target(p, speed, 10) == speed[10 + n_ad]
+    assert lookahead_target(p, speed, 990) == speed[-1]                      # held at the cycle's end
+
+
+def test_multi_step_lookahead_point_is_the_weighted_mean_of_the_secants(cal):
+    p = _target_params(cal, 3, 0.5)
+    n_ad = int(p["n_ad"])
+    speed = np.zeros(2000)
+    speed[n_ad], speed[2 * n_ad], speed[3 * n_ad] = 3.0, -2.0, 6.0
+    weights = np.array([1.0, 0.5, 0.25]) / 1.75
+    v_ad_t_ad = weights @ np.array([3.0 / 1, -2.0 / 2, 6.0 / 3])           # sum w_i (v_i - v_d) / i
+    assert lookahead_target(p, speed, 0) == pytest.approx(v_ad_t_ad, rel=1e-12)
+
+
+def test_lookahead_steps_must_be_a_whole_number(cal):
+    with pytest.raises(config.ConfigError, match="whole number"):
+        config.with_overrides(cal, {"driver.lookahead.steps": 2.5}, "test")
+
+
+@pytest.mark.slow
+def test_one_step_reproduces_the_nedc_figures_from_before_the_multi_step_driver():
+    from isg_hil.sweeps import sweep
+
+    golden = json.loads((Path(__file__).parent / "data" / "nedc_one_step_lookahead.json").read_text())["rows"]
+    rows = sweep({"regen": ["reg3", "off"], "driver": ["lookahead"], "driver.lookahead.steps": [1]}, cycle="nedc")
+    for want, got in zip(golden, rows):
+        assert {k: got[k] for k in want} == want                  # bit for bit, not approximately
+

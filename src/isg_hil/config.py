@@ -24,6 +24,10 @@ def _num(lo: float, hi: float) -> typing.Any:
     return field(metadata={"lo": lo, "hi": hi})
 
 
+def _count(lo: int, hi: int) -> typing.Any:
+    return field(metadata={"lo": lo, "hi": hi, "integer": True})
+
+
 def _list(lo: float, hi: float, min_len: int = 2, increasing: bool = False) -> typing.Any:
     return field(metadata={"lo": lo, "hi": hi, "min_len": min_len, "increasing": increasing})
 
@@ -171,6 +175,8 @@ class Lookahead:
     p_gain: float = _num(0, 1e5)
     i_gain: float = _num(0, 1e5)
     lookahead_time_s: float = _num(0.05, 10)
+    steps: float = _count(1, 10)
+    step_decay: float = _num(0.01, 1)
     law: str = _choice("speed", "error", "pid", "2dof")
     c_pass: float = _num(0, 2)
     c_reg: float = _num(0, 2)
@@ -279,6 +285,8 @@ def _check_number(value: typing.Any, meta: typing.Mapping, path: str, key: str) 
     lo, hi = meta["lo"], meta["hi"]
     if not lo <= value <= hi:
         raise ConfigError(f"{path}: key '{key}': {value:g} is outside its physical range [{lo:g}, {hi:g}]")
+    if meta.get("integer") and value != int(value):
+        raise ConfigError(f"{path}: key '{key}': expected a whole number, got {value:g}")
     return value
 
 

@@ -23,7 +23,7 @@ import math
 
 from isg_hil.driver.base import derive_driver, pedal_lag, pedal_state_index, perceive
 from isg_hil.driver.conventional import pi_step
-from isg_hil.driver.rule_based import lookahead_step
+from isg_hil.driver.rule_based import lookahead_step, lookahead_target
 from isg_hil.hcu.regen import derive_regen
 from isg_hil.hcu.strategy import hcu_step
 from isg_hil.jit import compiled
@@ -85,10 +85,11 @@ def read_status(p, s, st):
 
 @compiled
 def cycle_targets(p, speed, k):
-    """The cycle's target speed as the driver sees it at cycle k: v_d(t), v_d(t + t_ad),
-    v_d(t - t_ad), v_d(t + one cycle), held at the cycle's ends."""
+    """The cycle's target speed as the driver sees it at cycle k: v_d(t), the look-ahead point
+    (v_d(t + t_ad) for the one-step driver, `lookahead_target`), v_d(t - t_ad), v_d(t + one cycle),
+    held at the cycle's ends."""
     last = speed.shape[0] - 1
-    return speed[k], speed[min(k + p.n_ad, last)], speed[max(k - p.n_ad, 0)], speed[min(k + 1, last)]
+    return speed[k], lookahead_target(p, speed, k), speed[max(k - p.n_ad, 0)], speed[min(k + 1, last)]
 
 
 @compiled

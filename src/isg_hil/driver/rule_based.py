@@ -23,9 +23,24 @@ Section 5.1: using only v_ad, the driver brakes on after it has already fallen b
 driver goes to H1 and stays until v >= v_d(t). Symmetrically, once v > v_d(t - t_ad) + margin
 (more than t_ad late) the next stronger state is taken until v <= v_d(t).
 
+Multi-step look-ahead (the paper's open question 2, section 5): the paper looks one step ahead.
+Here the driver may look at N points t + i t_ad (i = 1..N, `lookahead.steps`) and takes as its
+look-ahead acceleration the weighted mean of the secant accelerations to each point,
+
+    v_ad = sum_i w_i [v_d(t + i t_ad) - v_d(t)] / (i t_ad),   w_i ~ lambda^(i-1), sum w_i = 1   (eq. 34 for N = 1)
+
+and every use of v_d(t + t_ad) (eq. 34, 37/38 and the undershoot fix of section 5.1) sees the
+equivalent point v_ahead = v_d(t) + v_ad t_ad (`lookahead_target`). The state choice of eq. 42-51
+and the pedal laws of eq. 45 and 53 are then unchanged: they compare v_ad against the reachable
+decelerations, which do not depend on how far the driver looks. This form keeps t_ad as the time
+scale of the D-term and of the thresholds' hysteresis, so that N changes only what the driver
+anticipates: a short deceleration followed by an acceleration averages out over the longer
+preview instead of taking the driver off the gas. N = 1 takes v_d(t + t_ad) itself, so the
+paper's law is reproduced bit for bit.
+
 `p`: the parameter record; `s`: the plant side's state (the driver's part: integral, base,
-correction, history). The driver sees the cycle at four instants: v_d = v_d(t), v_ahead =
-v_d(t + t_ad), v_behind = v_d(t - t_ad) and v_next = v_d(t + one cycle) (`loop.cycle_targets`).
+correction, history). The driver sees the cycle at four instants: v_d = v_d(t), v_ahead (above),
+v_behind = v_d(t - t_ad) and v_next = v_d(t + one cycle) (`loop.cycle_targets`).
 """
 
 from __future__ import annotations
@@ -40,6 +55,23 @@ from isg_hil.plant.vehicle import road_load
 
 LAWS = {f.name: f for f in dataclasses.fields(config.Lookahead)}["law"].metadata["choices"]
 LAW_SPEED, LAW_ERROR, LAW_PID, LAW_2DOF = (LAWS.index(law) for law in ("speed", "error", "pid", "2dof"))
+
+
+@compiled
+def lookahead_target(p, speed, k):
+    """v_ahead at cycle k of the target `speed` (one sample per cycle, held at its end): v_d(t + t_ad)
+    for N = 1, v_d(t) + v_ad t_ad with the weighted v_ad of the module docstring for N > 1."""
+    last = speed.shape[0] - 1
+    steps = int(p.driver_lookahead_steps)
+    if steps == 1:
+        return speed[min(k + p.n_ad, last)]
+    v_d = speed[k]
+    weighted, norm, weight = 0.0, 0.0, 1.0
+    for i in range(1, steps + 1):
+        weighted += weight * (speed[min(k + i * p.n_ad, last)] - v_d) / i
+        norm += weight
+        weight *= p.driver_lookahead_step_decay
+    return v_d + weighted / norm
 
 
 @compiled
