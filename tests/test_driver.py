@@ -93,3 +93,18 @@ def test_one_step_reproduces_the_nedc_figures_from_before_the_multi_step_driver(
     for want, got in zip(golden, rows):
         assert {k: got[k] for k in want} == want                  # bit for bit, not approximately
 
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["wltc3b", "udds", "hwfet", "us06"])
+def test_lookahead_driver_drives_the_new_cycles_within_their_band(cal, name):
+    from isg_hil.studies.lookahead import target_switches
+
+    cycle = load_cycle(name, 0.01)
+    result = sim.run(cycle, cal, RunOptions())
+    s = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, name, 1)
+    assert s["distance_km"] * 1000 == pytest.approx(cycle.distance_m, rel=0.005)
+    assert s["speed_error_kmh"]["outside_tolerance_s"] <= 0.02 * cycle.duration_s
+    assert s["engine_stalls"] == 0
+    # not the 5 per minute (README: the cycles themselves ask for more); no more than 1.5 x
+    # the switches of a driver who follows the target exactly
+    assert s["pedal"]["switches_per_min"] <= 1.5 * target_switches(name)

@@ -23,10 +23,11 @@ from isg_hil.run_inputs import prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell.common import ShellError
+from isg_hil.studies.lookahead import StudyError
 from isg_hil.sweeps import SweepError
 
 USER_ERRORS = (config.ConfigError, CycleError, SimulationError, PlotError, ContractError, BusSelectionError,
-               ShellError, TraceError, EmbeddedBusError, SweepError)
+               ShellError, TraceError, EmbeddedBusError, SweepError, StudyError)
 
 
 class UserError(Exception):
@@ -84,6 +85,46 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_study_lookahead(args) -> int:
+    """The grid of the look-ahead study, its table, choices and figure (`studies/lookahead.py`)."""
+    import os
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from isg_hil.cycles import CYCLES as KNOWN
+    from isg_hil.studies import lookahead as la
+    from isg_hil.studies.lookahead_figure import draw
+
+    cycles = la.parse_list(args.cycle, "--cycle")
+    unknown = [c for c in cycles if c not in KNOWN]
+    if unknown:
+        raise UserError(f"--cycle: unknown cycle '{unknown[0]}' (known: {', '.join(sorted(KNOWN))})")
+    regens = la.parse_list(args.regen, "--regen")
+    if any(r not in REGEN_MODES for r in regens):
+        raise UserError(f"--regen {args.regen!r}: each must be one of {', '.join(REGEN_MODES)}")
+    steps = la.parse_list(args.steps, "--steps", int)
+    study = la.Study(tuple(cycles), tuple(la.parse_range(args.t_ad)), tuple(steps), tuple(regens))
+    workers = args.workers or os.cpu_count() or 1
+    print(f"{study.points} points ({len(study.cycles)} cycles x {len(study.t_ad)} t_ad x {len(study.steps)} N x "
+          f"{len(study.regens)} regeneration modes) on {workers} processes", flush=True)
+    started = time.perf_counter()
+    executor = ProcessPoolExecutor(workers) if workers > 1 else None
+    try:
+        rows = la.run_study(study, executor, args.ecus)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    wall = time.perf_counter() - started
+    best = la.best_choices(rows)
+    references = {(c, r): la.target_switches(c, r, args.ecus) for c in study.cycles for r in study.regens}
+    paths = la.write_outputs(rows, best, references, args.out) + draw(rows, best, args.out)
+    print(Path(args.out / "best.md").read_text(), end="")
+    print(f"grid run in {wall:.1f} s ({study.points / wall:.1f} points/s)")
+    for path in paths:
+        print(path)
+    return 0
+
+
 def cmd_benchmark(args) -> int:
     from isg_hil import benchmarks
 
@@ -114,10 +155,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="table, .csv or .parquet (default FILE.csv)")
     p.add_argument("--workers", type=_repeat, default=1, help="processes (default 1)")
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
+    p = sub.add_parser("study", help="studies over the compiled sweep")
+    studies = p.add_subparsers(dest="study", required=True)
+    q = studies.add_parser("lookahead", help="the best look-ahead time t_ad and number of look-ahead points N, per cycle")
+    q.add_argument("--cycle", default=",".join(("nedc", "wltc3b", "udds", "hwfet", "us06")),
+                   help="comma-separated cycles (default nedc,wltc3b,udds,hwfet,us06)")
+    q.add_argument("--t-ad", default="0.2:3.0:0.1", help="look-ahead times FROM:TO:STEP or A,B,C in s (default 0.2:3.0:0.1)")
+    q.add_argument("--steps", default="1,2,3,5", help="numbers of look-ahead points N (default 1,2,3,5)")
+    q.add_argument("--regen", default="reg3,off", help="regeneration modes (default reg3,off)")
+    q.add_argument("--workers", type=_repeat, default=None, help="processes (default: one per CPU)")
+    q.add_argument("--ecus", type=Path, default=None, help="calibration directory")
+    q.add_argument("--out", type=Path, required=True, help="directory for lookahead.csv, best.csv, best.md, lookahead.png")
     p = sub.add_parser("benchmark", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
     parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "sweep": cmd_sweep,
+                                  "study": cmd_study_lookahead,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
     return parser
 

@@ -1,0 +1,1 @@
+"""Studies over the compiled sweep: `isg-hil study lookahead` (`lookahead.py`, `lookahead_figure.py`)."""
