@@ -22,4 +22,15 @@ for run in fig9_pi_reg3 fig10_pi_off fig21_lookahead_reg3; do
 done
 "$ISG" plot "$out/nedc_torquesplit" --baseline "$out/base13" --out "$out/nedc_torquesplit" >/dev/null
 cp "$out/nedc_torquesplit/operating_points.png" docs/figures/fig23_operating_points.png
-echo "runs in $out, figures in docs/figures"
+# the same on the WLTC class 3b (README, "The paper's open questions, answered")
+sim wltc_pi_reg3 --cycle wltc3b --driver pi --regen reg3
+sim wltc_pi_off --cycle wltc3b --driver pi --regen off
+sim wltc_lookahead_reg3 --cycle wltc3b
+sim wltc_base16 --cycle wltc3b --variant base16
+sim wltc_base13 --cycle wltc3b --variant base13
+sim wltc_stopstart --cycle wltc3b --variant stopstart
+sim wltc_torquesplit --cycle wltc3b --repeat 3
+.venv/bin/python tools/wltc_tables.py "$out" > "$out/wltc_tables.md"
+"$ISG" study lookahead --out "$out/lookahead" > "$out/lookahead.txt"
+cp "$out/lookahead/lookahead.png" docs/figures/lookahead_study.png
+echo "runs in $out, figures in docs/figures, WLTC tables in $out/wltc_tables.md, the look-ahead study in $out/lookahead"
