@@ -8,6 +8,7 @@ stderr and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -24,10 +25,12 @@ from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell.common import ShellError
 from isg_hil.studies.lookahead import StudyError
+from isg_hil.studies.optimal import OptimalError
 from isg_hil.sweeps import SweepError
 
 USER_ERRORS = (config.ConfigError, CycleError, SimulationError, PlotError, ContractError, BusSelectionError,
-               ShellError, TraceError, EmbeddedBusError, SweepError, StudyError)
+               ShellError, TraceError, EmbeddedBusError, SweepError, StudyError,
+               OptimalError)
 
 
 class UserError(Exception):
@@ -125,6 +128,31 @@ def cmd_study_lookahead(args) -> int:
     return 0
 
 
+def cmd_optimal(args) -> int:
+    """The DP fuel bound of a cycle, its trajectories and the rule-based HCU's beside it."""
+    from isg_hil.studies.optimal import fuel_bound, write_bound
+
+    if args.variant != "torquesplit":
+        raise UserError(f"--variant {args.variant}: the bound is for the torque-split hybrid (torquesplit)")
+    bound = fuel_bound(args.cycle, args.step, args.soc_step, args.controls, args.soc, args.terminal_soc,
+                       args.t_from, args.t_to, args.ecus)
+    rule_dir = args.out / "rule_based"
+    cal, opts, cycle, _ = prepare_run(argparse.Namespace(**{**vars(args), "out": rule_dir, "driver": "lookahead",
+                                                            "regen": "reg3", "repeat": 1, "dt": 0.001}))
+    result = sim.run(cycle, cal, opts)
+    write_run(rule_dir, summary_of(result, cal, args.cycle, 1, (args.t_from, args.t_to)), result.timeseries)
+    paths = write_bound(bound, args.out, rule_dir)
+    rule = json.loads((rule_dir / "summary.json").read_text())
+    print(f"least fuel {bound.fuel_total_g:.1f} g ({bound.l_per_100km:.3f} L/100 km), SoC {bound.soc_initial:.3f} -> "
+          f"{bound.soc[-1]:.3f}, DP in {bound.wall_s:.1f} s ({len(bound.t)} steps of {bound.step_s:g} s x "
+          f"{bound.soc_points} SoC points of {bound.soc_step:g} x {bound.controls + 1} ISG torques)")
+    print(f"rule-based HCU on the same cycle: {rule['fuel']['grams']:.1f} g ({rule['fuel']['l_per_100km']:.3f} L/100 km), "
+          f"SoC {rule['soc']['start']:.3f} -> {rule['soc']['end']:.3f} (not SoC-balanced: see README, Table 3 extended)")
+    for path in paths:
+        print(path)
+    return 0
+
+
 def cmd_benchmark(args) -> int:
     from isg_hil import benchmarks
 
@@ -166,11 +194,23 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--workers", type=_repeat, default=None, help="processes (default: one per CPU)")
     q.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     q.add_argument("--out", type=Path, required=True, help="directory for lookahead.csv, best.csv, best.md, lookahead.png")
+    p = sub.add_parser("optimal", help="the fuel lower bound of a cycle by dynamic programming, beside the rule-based HCU")
+    p.add_argument("--cycle", default="nedc", choices=sorted(CYCLES), help="drive cycle (default nedc)")
+    p.add_argument("--from", dest="t_from", type=_seconds, default=None, metavar="S", help="start of the segment (s)")
+    p.add_argument("--to", dest="t_to", type=_seconds, default=None, metavar="S", help="end of the segment (s)")
+    p.add_argument("--variant", default="torquesplit", help="only torquesplit (the hybrid)")
+    p.add_argument("--soc", type=float, default=None, help="initial SoC (default bms.toml soc_initial)")
+    p.add_argument("--terminal-soc", type=float, default=None, help="least SoC at the end (default: the initial SoC)")
+    p.add_argument("--step", type=_positive_float, default=1.0, metavar="S", help="DP time step (default 1 s)")
+    p.add_argument("--soc-step", type=_positive_float, default=0.0005, help="SoC grid step (default 0.0005 = 0.05 %%)")
+    p.add_argument("--controls", type=_repeat, default=40, help="ISG torque steps between its limits (default 40)")
+    p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
+    p.add_argument("--out", type=Path, required=True, help="directory for optimal.csv, summary.json, optimal.png")
     p = sub.add_parser("benchmark", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
     parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "sweep": cmd_sweep,
-                                  "study": cmd_study_lookahead,
+                                  "study": cmd_study_lookahead, "optimal": cmd_optimal,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
     return parser
 

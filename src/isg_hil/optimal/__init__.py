@@ -1,0 +1,1 @@
+"""The fuel lower bound of a cycle by dynamic programming over the SoC (`dp.py`)."""
