@@ -73,3 +73,10 @@ def test_optimal_command_writes_the_bound_beside_the_rule_based_run(tmp_path):
     assert header.startswith("t_s,v_kmh,mode,engine_speed_rpm,crank_demand_Nm,isg_torque_Nm")
     assert (tmp_path / "optimal.png").stat().st_size > 10_000
     assert (tmp_path / "rule_based" / "summary.json").exists()
+
+
+def test_the_optimum_replayed_in_the_closed_loop_comes_within_2_percent_on_the_eudc():
+    from isg_hil.studies.optimal import replay
+
+    again = replay(fuel_bound("eudc", soc_step=0.001))
+    assert abs(again.gap_pct) <= 2.0          # against the DP re-solved to the replay's own end SoC

@@ -20,7 +20,7 @@ from isg_hil.bus.trace import TraceError
 from isg_hil.cycles import CYCLES, CycleError
 from isg_hil.options import DRIVERS, REGEN_MODES, VARIANTS, SimulationError
 from isg_hil.plot import PlotError, plot_run
-from isg_hil.run_inputs import prepare_run
+from isg_hil.run_inputs import add_strategy_option, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell.common import ShellError
@@ -65,6 +65,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--driver", default="lookahead", choices=DRIVERS, help="driver model (default lookahead)")
     p.add_argument("--regen", default="reg3", choices=REGEN_MODES, help="regenerative braking (default reg3)")
     p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS), help="vehicle variant of Table 3")
+    add_strategy_option(p)
     p.add_argument("--dt", type=_positive_float, default=0.001, metavar="SECONDS", help="plant step (default 0.001)")
     p.add_argument("--soc", type=float, default=None, help="initial SoC (default bms.toml soc_initial)")
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory (default: the repository's ecus/)")
@@ -130,7 +131,7 @@ def cmd_study_lookahead(args) -> int:
 
 def cmd_optimal(args) -> int:
     """The DP fuel bound of a cycle, its trajectories and the rule-based HCU's beside it."""
-    from isg_hil.studies.optimal import fuel_bound, write_bound
+    from isg_hil.studies.optimal import fuel_bound, replay, write_bound
 
     if args.variant != "torquesplit":
         raise UserError(f"--variant {args.variant}: the bound is for the torque-split hybrid (torquesplit)")
@@ -148,7 +149,13 @@ def cmd_optimal(args) -> int:
           f"{bound.soc_points} SoC points of {bound.soc_step:g} x {bound.controls + 1} ISG torques)")
     print(f"rule-based HCU on the same cycle: {rule['fuel']['grams']:.1f} g ({rule['fuel']['l_per_100km']:.3f} L/100 km), "
           f"SoC {rule['soc']['start']:.3f} -> {rule['soc']['end']:.3f} (not SoC-balanced: see README, Table 3 extended)")
-    for path in paths:
+    again = replay(bound)
+    print(f"the optimum replayed in the closed loop (oracle HCU, REG1 blending): {again.fuel_g:.1f} g, SoC -> "
+          f"{again.soc_end:.3f}; the DP to that SoC: {again.bound_at_soc_end_g:.1f} g; replay {again.gap_pct:+.2f} %")
+    (args.out / "replay.json").write_text(json.dumps({"fuel_g": again.fuel_g, "soc_end": again.soc_end,
+                                                      "bound_at_soc_end_g": again.bound_at_soc_end_g,
+                                                      "gap_pct": again.gap_pct, "regen": again.regen}, indent=1) + "\n")
+    for path in paths + [args.out / "replay.json"]:
         print(path)
     return 0
 

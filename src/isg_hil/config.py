@@ -28,6 +28,11 @@ def _count(lo: int, hi: int) -> typing.Any:
     return field(metadata={"lo": lo, "hi": hi, "integer": True})
 
 
+def choices_of(cls: type, name: str) -> tuple[str, ...]:
+    """The choices of the choice field `name` of calibration dataclass `cls`."""
+    return {f.name: f for f in dataclasses.fields(cls)}[name].metadata["choices"]
+
+
 def _list(lo: float, hi: float, min_len: int = 2, increasing: bool = False) -> typing.Any:
     return field(metadata={"lo": lo, "hi": hi, "min_len": min_len, "increasing": increasing})
 
@@ -157,7 +162,17 @@ class StopStart:
 
 
 @dataclass(frozen=True)
+class Ecms:
+    equivalence_factor: float = _num(0.5, 10)
+    soc_target: float = _num(0.1, 0.9)
+    soc_gain: float = _num(0, 1000)
+    torque_points: float = _count(2, 200)
+
+
+@dataclass(frozen=True)
 class Hcu:
+    strategy: str = _choice("rule", "ecms")
+    ecms: Ecms = None  # type: ignore[assignment]
     pedal: Pedal = None  # type: ignore[assignment]
     soc: SocControl = None  # type: ignore[assignment]
     regen: Regen = None  # type: ignore[assignment]

@@ -32,6 +32,7 @@ MAX_ROWS = 16            # rows and columns of a 2-D map (the pedal map's speeds
 MAX_GEARS = 8
 MAX_HISTORY = 1024       # controller cycles of the look-ahead driver's past speeds (t_ad / cycle + 1)
 MAX_DELAY = 1024         # controller cycles of the driver's perception dead time + 1
+MAX_ORACLE = 4096        # steps of an oracle HCU's torque table (a WLTC at 1 s)
 ELINE_POINTS = 60        # speeds at which the E-line is derived
 
 
@@ -68,6 +69,8 @@ OPTION_FIELDS = [
     ("driver", "i8"), ("regen", "i8"),                       # DriverModel, RegenMode
     ("has_isg", "b1"), ("stop_start", "b1"), ("torque_split", "b1"),
     ("soc_initial", "f8"),
+    # the oracle HCU's ISG torque over time (`sim.run(oracle=...)`, the DP's replay): n = 0 is off
+    ("oracle_n", "i8"), ("oracle_step_s", "f8"), ("oracle_isg", "f8", (MAX_ORACLE,)),
 ]
 
 DERIVED_FIELDS = [
@@ -99,7 +102,7 @@ def dtype_of(cls) -> np.dtype:
 STATUS = dtype_of(VehicleStatus)
 COMMANDS = dtype_of(HcuCommands)
 
-HCU_STATE = np.dtype([("engine_wanted", "b1"), ("run_time", "f8")], align=True)
+HCU_STATE = np.dtype([("engine_wanted", "b1"), ("run_time", "f8"), ("cycles", "i8")], align=True)
 
 
 def _scalars(kind: str, names: str) -> list:

@@ -12,8 +12,21 @@ from isg_hil import config, sim
 from isg_hil.cycles import DriveCycle, load_cycle
 
 
+STRATEGIES = config.choices_of(config.Hcu, "strategy")
+
+
+def add_strategy_option(p) -> None:
+    p.add_argument("--strategy", default=None, choices=STRATEGIES,
+                   help="the HCU's torque split: rule (eq. 9-12) or ecms (default: hcu.toml's strategy)")
+
+
+def with_strategy(cal: config.Calibration, strategy: str | None) -> config.Calibration:
+    """The calibration with `hcu.strategy` set by --strategy (unchanged for None)."""
+    return cal if strategy is None else config.with_overrides(cal, {"hcu.strategy": strategy}, "--strategy")
+
+
 def prepare_run(args) -> tuple[config.Calibration, sim.RunOptions, DriveCycle, Path]:
-    cal = config.load_calibration(args.ecus)
+    cal = with_strategy(config.load_calibration(args.ecus), getattr(args, "strategy", None))
     if args.soc is not None and not cal.bms.soc_hard_min < args.soc < cal.bms.soc_hard_max:
         raise sim.SimulationError(f"--soc {args.soc:g} must lie inside the battery's hard limits "
                                   f"({cal.bms.soc_hard_min:g}, {cal.bms.soc_hard_max:g})")

@@ -130,11 +130,20 @@ def log_arrays(n: int, opts: RunOptions) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
-        progress: Callable[[float], None] | None = None, script: np.ndarray = NO_SCRIPT) -> RunResult:
-    """Drive `cycle` closed loop; `script` holds scripted pedals per cycle (`driver.scripted`)."""
+        progress: Callable[[float], None] | None = None, script: np.ndarray = NO_SCRIPT,
+        oracle: tuple[float, np.ndarray] | None = None) -> RunResult:
+    """Drive `cycle` closed loop; `script` holds scripted pedals per cycle (`driver.scripted`);
+    `oracle` = (step s, ISG torque per step) makes the HCU follow that torque (`hcu/oracle.py`)."""
     check_cycle_sampling(cycle, opts)
     check_options(opts)
     r = Records.of(cal, opts)
+    if oracle is not None:
+        step_s, table = oracle
+        if len(table) > records.MAX_ORACLE:
+            raise SimulationError(f"an oracle table holds at most {records.MAX_ORACLE} steps, got {len(table)}")
+        p = r.params[0]
+        p["oracle_n"], p["oracle_step_s"] = len(table), step_s
+        p["oracle_isg"][: len(table)] = table
     arrays = cycle_arrays(cycle)
     n = len(cycle.speed_m_s)
     log, rows = log_arrays(n, opts)

@@ -45,15 +45,13 @@ v_behind = v_d(t - t_ad) and v_next = v_d(t + one cycle) (`loop.cycle_targets`).
 
 from __future__ import annotations
 
-import dataclasses
-
 from isg_hil import config
 from isg_hil.driver.base import H1, H3, H21, H22, standstill
 from isg_hil.driver.knowledge import known_max_torque, known_pedal_travel, powertrain_braking, thresholds
 from isg_hil.jit import compiled
 from isg_hil.plant.vehicle import road_load
 
-LAWS = {f.name: f for f in dataclasses.fields(config.Lookahead)}["law"].metadata["choices"]
+LAWS = config.choices_of(config.Lookahead, "law")
 LAW_SPEED, LAW_ERROR, LAW_PID, LAW_2DOF = (LAWS.index(law) for law in ("speed", "error", "pid", "2dof"))
 
 

@@ -1,7 +1,8 @@
 """The HCU: one `hcu_step` per HCU cycle, from a status record to a commands record.
 
 Functions (section 2.4): (i) interpret the pedal as a driver demand torque, (ii) split it between
-engine and ISG, (iii) decide the regenerative braking; plus stop-start, the gear request from the
+engine and ISG (eq. 9-12, or the ECMS of `ecms.py` with `hcu.strategy = "ecms"`), (iii) decide the
+regenerative braking; plus stop-start, the gear request from the
 driver's selection, the clutch request, and speed synchronisation during gear changes.
 
 The same `hcu_step` runs in the offline loop and sweeps (`loop.run_cycles`) and in the HCU
@@ -10,12 +11,17 @@ process on the bus (`sim.Hcu.step`, which `shell/hcu.py` calls with the decoded 
 
 from __future__ import annotations
 
+from isg_hil import config
+from isg_hil.hcu.ecms import ecms_split
+from isg_hil.hcu.oracle import oracle_regen, oracle_split
 from isg_hil.hcu.pedal import pedal_map, released
 from isg_hil.hcu.regen import regen_torque
 from isg_hil.hcu.torque_split import isg_capability, soc_factor, split
 from isg_hil.jit import compiled
 from isg_hil.plant.engine import eline
 from isg_hil.signals import ClutchRequest, ClutchState, EngineMode, EngineState, IsgMode
+
+STRATEGY_ECMS = config.choices_of(config.Hcu, "strategy").index("ecms")
 
 
 @compiled
@@ -39,6 +45,7 @@ def engine_wanted(p, h, st, gas_released):
 @compiled
 def hcu_step(p, h, st, c):
     """One HCU cycle: the status record `st` into the commands record `c`; `h` is the HCU's state."""
+    h.cycles += 1
     omega, soc, alpha, v = st.engine_speed, st.soc, st.accel_pedal, st.vehicle_speed
     gear_select, clutch_open = st.gear_select, st.clutch_open_request
     engine_max, motor_limit, generator_limit = st.engine_torque_max, st.isg_motor_limit, st.isg_generator_limit
@@ -80,14 +87,24 @@ def hcu_step(p, h, st, c):
     if gas_released:
         c.engine_mode = EngineMode.FUEL_CUT
         speed_ratio = omega / v if v > 0.5 else 0.0
-        t_reg = regen_torque(p, omega, speed_ratio, st.brake_switch, st.brake_pedal, generator_limit, soc)
+        if p.oracle_n > 0:
+            t_reg = oracle_regen(p, h, generator_limit)
+        else:
+            t_reg = regen_torque(p, omega, speed_ratio, st.brake_switch, st.brake_pedal, generator_limit, soc)
         if t_reg < 0.0:
             c.isg_mode = IsgMode.REGEN
             c.isg_torque_request = t_reg
         return
 
     c.engine_mode = EngineMode.TORQUE
-    if p.torque_split:
+    if p.torque_split and p.oracle_n > 0:
+        c.engine_torque_request, c.isg_torque_request = oracle_split(p, h, demand, engine_max, isg_cap, generator_limit)
+        c.isg_mode = IsgMode.TORQUE
+    elif p.torque_split and p.hcu_strategy == STRATEGY_ECMS:
+        c.engine_torque_request, c.isg_torque_request = ecms_split(p, demand, omega, soc, engine_max, isg_cap,
+                                                                   generator_limit)
+        c.isg_mode = IsgMode.TORQUE
+    elif p.torque_split:
         target = eline(p, omega)
         upsilon = soc_factor(p, soc, engine_max, target)
         c.engine_torque_request, c.isg_torque_request = split(demand, target * upsilon, engine_max, isg_cap,

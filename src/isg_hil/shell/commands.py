@@ -18,6 +18,7 @@ from isg_hil.bus.embedded import embedded_port
 from isg_hil.bus.selection import describe, open_bus
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, is_mf4, mf4_support, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
+from isg_hil.run_inputs import add_strategy_option, with_strategy
 from isg_hil.realtime.memory import PERIOD_S as MEMORY_PERIOD_S
 from isg_hil.realtime.memory import memory_summary
 from isg_hil.realtime.schedstat import SAMPLE_PERIOD_S, counted_wait_ms, in_simulated_time
@@ -143,7 +144,7 @@ def cmd_run(args) -> int:
     with ExitStack() as stack:
         plant, handle, out, stop = _plant_session(args, stack, 0)
         command = hcu_command(args.hcu_cmd, our_hcu_command(args.variant, args.regen, args.time_scale,
-                                                            args.dbc, args.ecus))
+                                                            args.dbc, args.ecus, args.strategy))
         env = {**handle.environment, "ISG_HIL_TIME_SCALE": repr(args.time_scale)}
         hcu = HcuProcess(command, env, out / "hcu.log", args.hcu_priority)
         stack.callback(hcu.stop)
@@ -176,17 +177,35 @@ def cmd_run(args) -> int:
     return 130 if stop else 0
 
 
+def hcu_time_scale(given: float | None) -> float:
+    """--time-scale, else ISG_HIL_TIME_SCALE (what `run --hcu-cmd` and the harness set), else 1."""
+    if given is not None:
+        return given
+    text = os.environ.get("ISG_HIL_TIME_SCALE")
+    if text is None:
+        return 1.0
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise ShellError(f"ISG_HIL_TIME_SCALE={text!r}: must be a number > 0")
+    return value
+
+
 def cmd_hcu(args) -> int:
     """Our HCU strategy as its own process."""
     stop = StopFlag().install()          # first: a SIGTERM during start-up still ends cleanly
-    cal = config.load_calibration(args.ecus)
+    cal = with_strategy(config.load_calibration(args.ecus), args.strategy)
     contract = BusContract(args.dbc)
     opts = RunOptions(regen=args.regen, variant=args.variant)
     strategy = sim.Hcu(cal, opts)
+    time_scale = hcu_time_scale(args.time_scale)
     bus, bus_config = join_bus(args.interface, args.channel)
-    node = HcuNode(bus, contract, strategy, opts.cycle_s, args.time_scale, stop=stop)
+    node = HcuNode(bus, contract, strategy, opts.cycle_s, time_scale, stop=stop)
     print(f"hcu: on {describe(bus_config)}, variant {args.variant}, regen {strategy.regen_mode}, "
-          f"time scale {args.time_scale:g}, {jit.LOOP} model", file=sys.stderr, flush=True)
+          f"torque split {cal.hcu.strategy}, "
+          f"time scale {time_scale:g}, {jit.LOOP} model", file=sys.stderr, flush=True)
     code = 0
     try:
         node.run()
@@ -369,9 +388,11 @@ def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
 
     p = sub.add_parser("hcu", help="our HCU strategy as its own process on a bus")
     add_bus_options(p, positive_float)
+    p.set_defaults(time_scale=None)          # then ISG_HIL_TIME_SCALE, as `run --hcu-cmd` and the harness set it
 
     p.add_argument("--regen", default="reg3", choices=REGEN_MODES)
     p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS))
+    add_strategy_option(p)
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
 
     p = sub.add_parser("trace", help="decode, inspect, plot, convert and compare traces")

@@ -149,9 +149,12 @@ class HcuProcess:
         return code
 
 
-def our_hcu_command(variant: str, regen: str, time_scale: float, dbc: Path | None, ecus: Path | None) -> list[str]:
+def our_hcu_command(variant: str, regen: str, time_scale: float, dbc: Path | None, ecus: Path | None,
+                    strategy: str | None = None) -> list[str]:
     command = [sys.executable, "-m", "isg_hil.cli", "hcu", "--variant", variant, "--regen", regen,
                "--time-scale", repr(time_scale)]
+    if strategy is not None:
+        command += ["--strategy", strategy]
     if dbc is not None:
         command += ["--dbc", str(dbc)]
     if ecus is not None:

@@ -41,6 +41,9 @@ class Bound:
     distance_km: float
     wall_s: float
     fuel_density_kg_per_L: float
+    t_from: float | None = None
+    t_to: float | None = None
+    ecus: object = None
 
     @property
     def fuel_total_g(self) -> float:
@@ -99,7 +102,38 @@ def fuel_bound(cycle_name: str = "nedc", step_s: float = 1.0, soc_step: float = 
     v_kmh = 0.5 * (speed[: n * per_step: per_step] + speed[per_step: (n + 1) * per_step: per_step]) * 3.6
     distance_km = float(np.sum(v_kmh) * step_s / 3600.0)
     return Bound(cycle_name, step_s, soc_step, n_soc, controls, soc0, soc_end, t, v_kmh, mode, omega, demand, isg, soc,
-                 fuel * 1000.0, distance_km, wall, cal.ems.fuel_density_kg_per_L)
+                 fuel * 1000.0, distance_km, wall, cal.ems.fuel_density_kg_per_L, t_from, t_to, ecus)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """The DP's torque split driven in the forward closed loop (`hcu/oracle.py`), against the DP
+    re-solved to end at the replay's own SoC (a fair comparison: the same charge left)."""
+
+    fuel_g: float
+    soc_end: float
+    bound_at_soc_end_g: float
+    regen: str
+
+    @property
+    def gap_pct(self) -> float:
+        return 100.0 * (self.fuel_g / self.bound_at_soc_end_g - 1.0)
+
+
+def replay(bound: Bound, regen: str = "reg1") -> Replay:
+    """Replay `bound`'s ISG torque with the look-ahead driver, then the DP to the replay's end SoC."""
+    from isg_hil import config, metrics, sim
+    from isg_hil.cycles import load_cycle
+    from isg_hil.options import RunOptions
+
+    cal = config.load_calibration(bound.ecus)
+    opts = RunOptions(regen=regen, soc_initial=bound.soc_initial)
+    result = sim.run(load_cycle(bound.cycle, opts.cycle_s, 1, bound.t_from, bound.t_to), cal, opts,
+                     oracle=(bound.step_s, bound.isg_Nm))
+    s = metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, bound.cycle, 1)
+    again = fuel_bound(bound.cycle, bound.step_s, bound.soc_step, bound.controls, bound.soc_initial,
+                       s["soc"]["end"], bound.t_from, bound.t_to, bound.ecus)
+    return Replay(s["fuel"]["grams"], s["soc"]["end"], again.fuel_total_g, regen)
 
 
 def write_bound(bound: Bound, out: Path, rule_based_dir: Path | None = None) -> list[Path]:
