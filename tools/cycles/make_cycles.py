@@ -69,7 +69,8 @@ def vehicle_inputs() -> dict:
         "IdlingEngineSpeed": round(idle_rpm, 1), "VehicleTestMass": cal.vehicle.mass_kg,
         "f0": round(f0, 2), "f1": 0.0, "f2": round(f2, 5), "SafetyMargin": SAFETY_MARGIN,
         "MaximumVelocityDefined": round(float(reachable.max()), 1), "Ndv": [round(x, 3) for x in ndv],
-        "FullPowerCurve": [[round(float(n), 1), round(float(kw), 3), 0.0] for n, kw in zip(rpm, power_kw) if n == rpm[0] or n % 250 == 0],
+        "FullPowerCurve": [[round(float(n), 1), round(float(kw), 3), 0.0]
+                           for n, kw in zip(rpm, power_kw) if n == rpm[0] or n % 250 == 0],
     }
 
 
