@@ -70,3 +70,11 @@ def test_our_hcu_takes_the_time_scale_the_harness_sets(monkeypatch):
     monkeypatch.setenv("ISG_HIL_TIME_SCALE", "fast")
     with pytest.raises(ShellError, match="ISG_HIL_TIME_SCALE"):
         hcu_time_scale(None)
+
+
+def test_a_sweep_runs_either_strategy():
+    from isg_hil.sweeps import sweep
+
+    rows = sweep({"hcu.strategy": ["rule", "ecms"]}, cycle="nedc", t_to=120)
+    assert [r["hcu.strategy"] for r in rows] == ["rule", "ecms"]
+    assert rows[0]["fuel_l_per_100km"] != rows[1]["fuel_l_per_100km"]

@@ -33,4 +33,9 @@ sim wltc_torquesplit --cycle wltc3b --repeat 3
 .venv/bin/python tools/wltc_tables.py "$out" > "$out/wltc_tables.md"
 "$ISG" study lookahead --out "$out/lookahead" > "$out/lookahead.txt"
 cp "$out/lookahead/lookahead.png" docs/figures/lookahead_study.png
+# the DP bound beside the rule-based HCU, and Table 3 extended (README, "How far the rule-based HCU is from the optimum")
+"$ISG" optimal --cycle nedc --out "$out/optimal_nedc" > "$out/optimal_nedc.txt"
+"$ISG" optimal --cycle wltc3b --out "$out/optimal_wltc3b" > "$out/optimal_wltc3b.txt"
+cp "$out/optimal_nedc/optimal.png" docs/figures/dp_nedc.png
+.venv/bin/python tools/table3_extended.py > "$out/table3_extended.md"
 echo "runs in $out, figures in docs/figures, WLTC tables in $out/wltc_tables.md, the look-ahead study in $out/lookahead"
