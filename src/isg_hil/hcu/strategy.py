@@ -1,8 +1,8 @@
 """The HCU: one `hcu_step` per HCU cycle, from a status record to a commands record.
 
 Functions (section 2.4): (i) interpret the pedal as a driver demand torque, (ii) split it between
-engine and ISG (eq. 9-12, or the ECMS of `ecms.py` with `hcu.strategy = "ecms"`), (iii) decide the
-regenerative braking; plus stop-start, the gear request from the
+engine and ISG (eq. 9-12; the ECMS of `ecms.py` with `hcu.strategy = "ecms"`; a given torque table,
+`oracle.py`, offline only), (iii) decide the regenerative braking; plus stop-start, the gear request from the
 driver's selection, the clutch request, and speed synchronisation during gear changes.
 
 The same `hcu_step` runs in the offline loop and sweeps (`loop.run_cycles`) and in the HCU
