@@ -58,6 +58,10 @@ def test_bad_bound_options_are_one_line_errors():
         fuel_bound("nedc", step_s=0.015)
     with pytest.raises(OptimalError, match="terminal SoC"):
         fuel_bound("nedc", t_to=20, terminal_soc=0.95)
+    with pytest.raises(OptimalError, match="--soc 0.95"):
+        fuel_bound("nedc", t_to=20, soc_initial=0.95)
+    with pytest.raises(OptimalError, match="shorter than one DP step"):
+        fuel_bound("nedc", t_to=0.5)
     done = subprocess.run([sys.executable, "-m", "isg_hil.cli", "optimal", "--variant", "base16", "--out", "/tmp/x"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "torque-split hybrid" in done.stderr and "Traceback" not in done.stderr

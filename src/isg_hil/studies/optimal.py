@@ -65,6 +65,9 @@ def fuel_bound(cycle_name: str = "nedc", step_s: float = 1.0, soc_step: float = 
     from isg_hil.sim import Records, cycle_arrays
 
     cal = config.load_calibration(ecus)
+    lo, hi = cal.bms.soc_hard_min, cal.bms.soc_hard_max
+    if soc_initial is not None and not lo < soc_initial < hi:
+        raise OptimalError(f"--soc {soc_initial:g} outside the battery's hard limits ({lo:g}, {hi:g})")
     opts = RunOptions(variant="torquesplit", soc_initial=soc_initial)
     rec = Records.of(cal, opts)
     p = rec.params[0]
@@ -78,10 +81,11 @@ def fuel_bound(cycle_name: str = "nedc", step_s: float = 1.0, soc_step: float = 
     cycle = load_cycle(cycle_name, opts.cycle_s, 1, t_from, t_to)
     speed, gear, clutch_open, gear_change = cycle_arrays(cycle)
     n = (len(speed) - 1) // per_step
+    if n < 1:
+        raise OptimalError(f"the segment ({cycle.duration_s:g} s) is shorter than one DP step of {step_s:g} s")
     omega, demand, mode = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
     dp.step_demands(p, speed, gear, clutch_open, gear_change, per_step, omega, demand, mode)
 
-    lo, hi = cal.bms.soc_hard_min, cal.bms.soc_hard_max
     n_soc = int(round((hi - lo) / soc_step)) + 1
     soc0 = float(p["soc_initial"])
     soc_end = soc0 if terminal_soc is None else float(terminal_soc)
