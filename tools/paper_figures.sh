@@ -26,9 +26,7 @@ cp "$out/nedc_torquesplit/operating_points.png" docs/figures/fig23_operating_poi
 sim wltc_pi_reg3 --cycle wltc3b --driver pi --regen reg3
 sim wltc_pi_off --cycle wltc3b --driver pi --regen off
 sim wltc_lookahead_reg3 --cycle wltc3b
-sim wltc_base16 --cycle wltc3b --variant base16
 sim wltc_base13 --cycle wltc3b --variant base13
-sim wltc_stopstart --cycle wltc3b --variant stopstart
 sim wltc_torquesplit --cycle wltc3b --repeat 3
 .venv/bin/python tools/wltc_tables.py "$out" > "$out/wltc_tables.md"
 "$ISG" study lookahead --out "$out/lookahead" > "$out/lookahead.txt"

@@ -1,9 +1,18 @@
-"""Print the README's WLTC tables (figures 9/10/21 switch counts, Table 3) from the runs that
-tools/paper_figures.sh made in runs/paper/ (one markdown table each)."""
+"""Print the README's WLTC figures from the runs that tools/paper_figures.sh made in runs/paper/:
+the figures 9/10/21 switch counts (a markdown table) and why the hybrid saves less there (mean brake
+efficiency and fuel at zero output, from the 20 Hz timeseries). Table 3 on the WLTC is
+tools/table3_extended.py's."""
 
+import csv
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
+
+from isg_hil import config
+
+LHV_J_PER_KG = config.load_calibration().ems.fuel_lhv_J_per_kg
 
 runs = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/paper")
 
@@ -22,19 +31,13 @@ for name, label, nedc in [("wltc_pi_reg3", "conventional PI, REG3 (as fig. 9)", 
           f"{s['speed_error_kmh']['rms']:.2f} km/h | {s['speed_error_kmh']['outside_tolerance_s']:.1f} s | "
           f"{n['pedal']['switches']} switches |")
 print()
-print("| variant | WLTC L/100 km | improvement | SoC start → end | NEDC L/100 km | NEDC improvement |")
-print("|---|---|---|---|---|---|")
-base = summary("wltc_base16")["fuel"]["last_cycle_l_per_100km"]
-nedc_base = summary("base16")["fuel"]["l_per_100km"]
-for wltc, nedc, label, key in [("wltc_base16", "base16", "base16 (1.6 L conventional)", "l_per_100km"),
-                               ("wltc_base13", "base13", "base13 (1.3 L, hybrid functions off)", "l_per_100km"),
-                               ("wltc_stopstart", "stopstart", "stopstart", "l_per_100km"),
-                               ("wltc_torquesplit", "fig22_nedc", "torquesplit (last of three WLTCs / five NEDCs)",
-                                "last_cycle_l_per_100km")]:
-    s, n = summary(wltc), summary(nedc)
-    fuel, nedc_fuel = s["fuel"][key], n["fuel"][key]
-    soc = s["soc"]
-    start = soc["end"] - soc["last_cycle_delta"] if key == "last_cycle_l_per_100km" else soc["start"]
-    gain = "–" if wltc == "wltc_base16" else f"{100 * (1 - fuel / base):.1f} %"
-    nedc_gain = "–" if wltc == "wltc_base16" else f"{100 * (1 - nedc_fuel / nedc_base):.1f} %"
-    print(f"| {label} | {fuel:.2f} | {gain} | {start:.3f} → {soc['end']:.3f} | {nedc_fuel:.2f} | {nedc_gain} |")
+# why the hybrid saves less on the WLTC (README): fuel burnt at zero output and mean brake efficiency
+for name in ("base13", "wltc_base13", "nedc_torquesplit", "wltc_torquesplit"):
+    with (runs / name / "timeseries.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    torque = np.array([float(r["engine_torque_Nm"]) for r in rows])
+    speed = np.array([float(r["engine_speed_rpm"]) for r in rows]) * np.pi / 30.0
+    fuel = np.array([float(r["fuel_rate_g_s"]) for r in rows])
+    power = np.clip(torque * speed, 0.0, None)
+    print(f"{name}: mean brake efficiency {power.sum() / (fuel.sum() / 1000.0 * LHV_J_PER_KG):.3f}, "
+          f"fuel at zero output {fuel[power <= 0].sum() / fuel.sum():.3f} of the total")
