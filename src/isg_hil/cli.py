@@ -24,6 +24,7 @@ from isg_hil.run_inputs import add_strategy_option, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell.common import ShellError
+from isg_hil.studies import lookahead as study_defaults
 from isg_hil.studies.lookahead import StudyError
 from isg_hil.studies.optimal import OptimalError
 from isg_hil.sweeps import SweepError
@@ -141,9 +142,9 @@ def cmd_optimal(args) -> int:
     cal, opts, cycle, _ = prepare_run(argparse.Namespace(**{**vars(args), "out": rule_dir, "driver": "lookahead",
                                                             "regen": "reg3", "repeat": 1, "dt": 0.001}))
     result = sim.run(cycle, cal, opts)
-    write_run(rule_dir, summary_of(result, cal, args.cycle, 1, (args.t_from, args.t_to)), result.timeseries)
+    rule = summary_of(result, cal, args.cycle, 1, (args.t_from, args.t_to))
+    write_run(rule_dir, rule, result.timeseries)
     paths = write_bound(bound, args.out, rule_dir)
-    rule = json.loads((rule_dir / "summary.json").read_text())
     print(f"least fuel {bound.fuel_total_g:.1f} g ({bound.l_per_100km:.3f} L/100 km), SoC {bound.soc_initial:.3f} -> "
           f"{bound.soc[-1]:.3f}, DP in {bound.wall_s:.1f} s ({len(bound.t)} steps of {bound.step_s:g} s x "
           f"{bound.soc_points} SoC points of {bound.soc_step:g} x {bound.controls + 1} ISG torques)")
@@ -193,11 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("study", help="studies over the compiled sweep")
     studies = p.add_subparsers(dest="study", required=True)
     q = studies.add_parser("lookahead", help="the best look-ahead time t_ad and number of look-ahead points N, per cycle")
-    q.add_argument("--cycle", default=",".join(("nedc", "wltc3b", "udds", "hwfet", "us06")),
-                   help="comma-separated cycles (default nedc,wltc3b,udds,hwfet,us06)")
-    q.add_argument("--t-ad", default="0.2:3.0:0.1", help="look-ahead times FROM:TO:STEP or A,B,C in s (default 0.2:3.0:0.1)")
-    q.add_argument("--steps", default="1,2,3,5", help="numbers of look-ahead points N (default 1,2,3,5)")
-    q.add_argument("--regen", default="reg3,off", help="regeneration modes (default reg3,off)")
+    q.add_argument("--cycle", default=",".join(study_defaults.CYCLES), help="comma-separated cycles (default %(default)s)")
+    q.add_argument("--t-ad", default=study_defaults.T_AD,
+                   help="look-ahead times FROM:TO:STEP or A,B,C in s (default %(default)s)")
+    q.add_argument("--steps", default=",".join(map(str, study_defaults.STEPS)),
+                   help="numbers of look-ahead points N (default %(default)s)")
+    q.add_argument("--regen", default=",".join(study_defaults.REGENS), help="regeneration modes (default %(default)s)")
     q.add_argument("--workers", type=_repeat, default=None, help="processes (default: one per CPU)")
     q.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     q.add_argument("--out", type=Path, required=True, help="directory for lookahead.csv, best.csv, best.md, lookahead.png")
