@@ -148,3 +148,28 @@ def test_a_calibration_that_does_not_fit_the_records_is_one_line(cal):
     bad = dataclasses.replace(cal, hcu=dataclasses.replace(cal.hcu, regen=long))
     with pytest.raises(SimulationError, match="'hcu.regen.speed_rpm' has more values than the model's records hold"):
         sim.Records.of(bad, RunOptions())
+
+
+ENTRY_POINTS = ("run_cycles", "hcu_cycle", "plant_side_cycle", "plant_steps", "report_status")
+COMPILE_PROBE = """
+import json
+from isg_hil import config, loop, sim
+sim.compile_core(config.load_calibration())
+print(json.dumps({name: [sum(getattr(loop, name).stats.cache_hits.values()),
+                         sum(getattr(loop, name).stats.cache_misses.values())] for name in %r}))
+""" % (ENTRY_POINTS,)
+
+
+def test_isg_hil_compile_leaves_nothing_for_a_plant_or_hcu_process_to_compile(tmp_path):
+    """After `isg-hil compile` (what tools/setup.sh ends with) a new process finds every entry point a
+    run starts with in numba's cache: hits, no misses (numba's own dispatcher statistics)."""
+    env = {**os.environ, "ISG_HIL_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_DISABLE_JIT", None)
+    done = subprocess.run([sys.executable, "-m", "isg_hil.cli", "compile"], env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0 and "model core ready in" in done.stderr and str(tmp_path / "cache") in done.stderr, \
+        done.stderr
+    probe = subprocess.run([sys.executable, "-c", COMPILE_PROBE], env=env, capture_output=True, text=True, timeout=600)
+    assert probe.returncode == 0, probe.stderr
+    stats = json.loads(probe.stdout)
+    assert all(hits >= 1 and misses == 0 for hits, misses in stats.values()), stats

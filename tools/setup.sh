@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Set up isg-hil on a fresh machine: a virtual environment in .venv with the package (editable)
-# with its test dependencies and the mf4 extra, all from this repository's pyproject.toml.
+# with its test dependencies and the mf4 extra, all from this repository's pyproject.toml; then the
+# model core compiled into numba's disk cache, so that no plant or HCU process compiles at its start
+# (from cold, 25-40 s here: longer than a plant waits for its HCU's first frames).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
@@ -8,4 +10,5 @@ PYTHON=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test,mf4]'
+.venv/bin/isg-hil compile
 echo "setup: ready (.venv/bin/isg-hil)" >&2

@@ -161,6 +161,18 @@ def cmd_optimal(args) -> int:
     return 0
 
 
+def cmd_compile(args) -> int:
+    """Every entry point of the core compiled (or loaded) once, so that a plant or HCU process started
+    afterwards loads machine code from the cache instead of compiling for tens of seconds first."""
+    if not jit.ENABLED:
+        print("isg-hil: the model runs as plain Python here: nothing to compile", file=sys.stderr)
+        return 0
+    seconds = sim.compile_core(config.load_calibration(args.ecus))
+    print(f"isg-hil: model core ready in {seconds:.1f} s (numba cache {jit.cache_dir(jit.source_digest())})",
+          file=sys.stderr)
+    return 0
+
+
 def cmd_benchmark(args) -> int:
     from isg_hil import benchmarks
 
@@ -215,10 +227,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controls", type=_repeat, default=40, help="ISG torque steps between its limits (default 40)")
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     p.add_argument("--out", type=Path, required=True, help="directory for optimal.csv, summary.json, optimal.png")
+    p = sub.add_parser("compile", help="compile the model core into numba's disk cache now, not at the start of a run")
+    p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     p = sub.add_parser("benchmark", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
-    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "sweep": cmd_sweep,
+    parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "compile": cmd_compile, "sweep": cmd_sweep,
                                   "study": cmd_study_lookahead, "optimal": cmd_optimal,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
     return parser

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from isg_hil import config, jit, loop, records
-from isg_hil.cycles import DriveCycle
+from isg_hil.cycles import DriveCycle, load_cycle
 from isg_hil.driver.scripted import NO_SCRIPT
 from isg_hil.options import VARIANTS, RunOptions, SimulationError, check_options
 from isg_hil.signals import HcuCommands, VehicleStatus
@@ -181,6 +181,30 @@ def summary_row(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions, ba
             "speed_rms_kmh": float(np.sqrt(s["error_squares"] / n)), "pedal_switches": int(s["switches"]),
             "outside_tolerance_s": float(s["outside_cycles"]) * opts.cycle_s,
             "realtime_factor": cycle.duration_s / wall if wall > 0 else 0.0}
+
+
+def compile_plant_side(cal: config.Calibration, opts: RunOptions, cycle: DriveCycle, script: np.ndarray = NO_SCRIPT) -> None:
+    """Compile (or load from numba's cache) the plant process's entry points on scratch records, so
+    that no real-time step pays for it."""
+    r = Records.of(cal, opts)
+    arrays = cycle_arrays(cycle.truncated(2))
+    log, rows = log_arrays(2, opts)
+    loop.report_status(r.params, r.state, r.status)
+    loop.plant_side_cycle(r.params, r.state, r.status, r.commands, 0, *arrays, script[:2], NO_BAND, NO_BAND, log, rows)
+    loop.plant_steps(r.params, r.state, 1)
+
+
+def compile_core(cal: config.Calibration) -> float:
+    """Compile (or load) every entry point a run starts with: the offline loop (`run`, sweeps, studies),
+    the HCU process (`Hcu`) and the plant process (`compile_plant_side`); wall seconds taken.
+    Numba compiles per argument types, not values, so one variant, regen mode and strategy covers all."""
+    started = time.perf_counter()
+    opts = RunOptions()
+    cycle = load_cycle("nedc", opts.cycle_s, t_to=1.0)
+    run(cycle, cal, opts)
+    Hcu(cal, opts)
+    compile_plant_side(cal, opts, cycle)
+    return time.perf_counter() - started
 
 
 class Hcu:

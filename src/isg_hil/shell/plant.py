@@ -123,18 +123,7 @@ class PlantProcess:
         self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
         self.stalls = StallLog(opts.dt)
-        self._compile(cal)
-
-    def _compile(self, cal) -> None:
-        """Compile (or load from numba's cache) the plant side's entry points on scratch records, so
-        that no real-time step pays for it."""
-        r = sim.Records.of(cal, self.opts)
-        arrays = sim.cycle_arrays(self.cycle.truncated(2))
-        log, rows = sim.log_arrays(2, self.opts)
-        loop.report_status(r.params, r.state, r.status)
-        loop.plant_side_cycle(r.params, r.state, r.status, r.commands, 0, *arrays, self.script[:2],
-                              sim.NO_BAND, sim.NO_BAND, log, rows)
-        loop.plant_steps(r.params, r.state, 1)
+        sim.compile_plant_side(cal, opts, cycle, script)
 
     @property
     def state(self):
