@@ -16,7 +16,7 @@ TOLERANCES = ["--tol", "IsgTorqueRequest=5", "--tol", "EngineTorqueRequest=5", "
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     out = tmp_path_factory.mktemp("recording")
-    subprocess.run(ISG_HIL + ["run", "--cycle", "nedc", "--from", "0", "--to", "60", "--time-scale", "8",
+    subprocess.run(ISG_HIL + ["run", "--cycle", "nedc", "--from", "0", "--to", "60", "--time-scale", "4",
                               "--soc", "0.5", "--out", str(out), "--no-ui"], cwd=ROOT, check=True, capture_output=True, timeout=300)
     return out / "trace.log"
 
@@ -47,7 +47,7 @@ def test_a_trace_cut_mid_line_replays_its_complete_lines_and_a_corrupt_one_is_on
     lines = recording.read_text().splitlines(keepends=True)
     cut = tmp_path / "cut.log"
     cut.write_text("".join(lines[: len(lines) // 2]) + lines[len(lines) // 2][:17])      # killed mid-line
-    code, diffs, err = replay(cut, "--time-scale", "8")        # no summary.json beside it to say so
+    code, diffs, err = replay(cut, "--time-scale", "4")        # no summary.json beside it to say so
     assert code == 0 and f"the last line ({len(lines) // 2 + 1}) is cut short" in err, err
     assert all(d["compared"] > 2000 for d in diffs)
 

@@ -1,9 +1,11 @@
 """A decoded, supervised view of the bus for tests: what a CANoe test module sees.
 
-A python-can `Notifier` feeds every frame to the view on its own bus connection. Each frame is
-decoded once with the DBC and checked like a receiving ECU would check it (length, E2E CRC, alive
-counter: `MessageSupervisor` bookkeeping, as opendbc's CANParser does); the view keeps the decoded
-values with their times. Values are in the DBC's physical units (km/h, rpm, %, N m), times in
+A python-can `Notifier` feeds every frame to the view on its own bus connection; the view only
+files it (send time and payload), and a query decodes what came since the last one, in order, once
+each: with the DBC, checked like a receiving ECU would check it (length, E2E CRC, alive counter:
+`MessageSupervisor` bookkeeping, as opendbc's CANParser does). Decoding in the Notifier thread
+instead let that thread, in a process without real-time priority on a loaded two-core host, fall
+seconds behind the bus at 5x. Values are in the DBC's physical units (km/h, rpm, %, N m), times in
 simulated seconds of the bench (wall time × time scale, from the start of the cycle).
 
 `cantools.tester` has the idea but matches exact values only and ignores send types; here every
@@ -61,6 +63,21 @@ class _Track:
         self.values: list[tuple] = []
         self.valid: list[bool] = []          # length, CRC and counter all right
         self.supervisor = MessageSupervisor(codec)
+        self.pending: list[tuple[float, bytes]] = []     # received, not yet decoded
+
+    def decode_pending(self) -> None:
+        """Decode and supervise the frames received since the last call (the caller holds the lock)."""
+        pending, self.pending = self.pending, []
+        for wall, payload in pending:
+            ok = self.supervisor.frame(payload)
+            try:
+                decoded = self.codec.message.decode(payload, decode_choices=False)
+                values = tuple(decoded[n] for n in self.names)
+            except Exception:  # a frame too short to decode: kept as seen, with no values
+                values = None
+            self.wall.append(wall)
+            self.values.append(values)
+            self.valid.append(ok and values is not None)
 
 
 class BusView(can.Listener):
@@ -71,6 +88,7 @@ class BusView(can.Listener):
         self.signal_owner = {name: t for t in self.tracks.values() for name in t.names}
         self.unknown_frames = 0
         self.t0_wall: float | None = None    # wall time of simulated t = 0
+        self.latest_wall = -np.inf           # send time of the newest frame received
         self.lock = threading.Condition()
         self.notifier = can.Notifier(bus, [self], timeout=0.05)
 
@@ -81,17 +99,9 @@ class BusView(can.Listener):
             with self.lock:
                 self.unknown_frames += 1
             return
-        payload = bytes(msg.data)
-        ok = track.supervisor.frame(payload)
-        try:
-            decoded = track.codec.message.decode(payload, decode_choices=False)
-            values = tuple(decoded[n] for n in track.names)
-        except Exception:  # a frame too short to decode: kept as seen, with no values
-            values = None
         with self.lock:
-            track.wall.append(msg.timestamp)
-            track.values.append(values)
-            track.valid.append(ok and values is not None)
+            track.pending.append((msg.timestamp, bytes(msg.data)))
+            self.latest_wall = max(self.latest_wall, msg.timestamp)
             self.lock.notify_all()
 
     def close(self) -> None:
@@ -105,6 +115,20 @@ class BusView(can.Listener):
     def now(self) -> float:
         return self.sim(time.time())
 
+    def wait_until_seen(self, wall: float, timeout_s: float) -> bool:
+        """Block until a frame sent at or after wall-clock instant `wall` has been received, or
+        `timeout_s` passed; whether it was. The Notifier thread decodes every frame in this process
+        and can fall a second behind the bus on a loaded host: a window of the view that ends at
+        `wall` is complete only once it has caught up."""
+        deadline = time.monotonic() + timeout_s
+        with self.lock:
+            while self.latest_wall < wall:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.lock.wait(left)
+        return True
+
     # --- queries ----------------------------------------------------------------------------
     def _track_of(self, signal: str) -> _Track:
         track = self.signal_owner.get(signal)
@@ -112,11 +136,17 @@ class BusView(can.Listener):
             raise KeyError(f"no signal {signal!r} in {self.contract.path}")
         return track
 
+    def _decoded(self, track: _Track) -> _Track:
+        with self.lock:
+            track.decode_pending()
+        return track
+
     def latest(self, signal: str, valid_only: bool = True):
         """The last value of `signal` (from a frame that passed the E2E checks, by default)."""
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
+            track.decode_pending()
             for values, ok in zip(reversed(track.values), reversed(track.valid)):
                 if values is not None and (ok or not valid_only):
                     return values[i]
@@ -128,6 +158,7 @@ class BusView(can.Listener):
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
+            track.decode_pending()
             rows = [(w, v[i]) for w, v, ok in zip(track.wall, track.values, track.valid)
                     if v is not None and (ok or not valid_only)]
         if not rows:
@@ -141,6 +172,7 @@ class BusView(can.Listener):
         """All signals of the valid frames of `message` in [t_from, t_to], aligned: {"t": ..., name: ...}."""
         track = self.by_name[message]
         with self.lock:
+            track.decode_pending()
             rows = [(w, *v) for w, v, ok in zip(track.wall, track.values, track.valid) if v is not None and ok]
         data = np.array(rows, dtype=float).reshape(-1, 1 + len(track.names))
         t = (data[:, 0] - (self.t0_wall or 0.0)) * self.time_scale
@@ -154,13 +186,16 @@ class BusView(can.Listener):
         or `messages`) the table of its valid frames (as `table`)."""
         start = self.now()
         time.sleep(seconds / self.time_scale)
-        end = self.now()
+        end_wall = time.time()
+        self.wait_until_seen(end_wall, 3.0)
+        end = self.sim(end_wall)
         return {name: self.table(name, start, end) for name in (messages or list(self.by_name))}
 
     def frames(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict:
         """Counts of the frames of `message` in the window: total and valid (E2E), and their times."""
         track = self.by_name[message]
         with self.lock:
+            track.decode_pending()
             wall = np.array(track.wall)
             valid = np.array(track.valid, dtype=bool)
         t = (wall - (self.t0_wall or 0.0)) * self.time_scale if wall.size else wall
@@ -169,7 +204,7 @@ class BusView(can.Listener):
 
     def supervision(self, message: str) -> MessageSupervisor:
         """The receive-side E2E bookkeeping of `message` since the view started."""
-        return self.by_name[message].supervisor
+        return self._decoded(self.by_name[message]).supervisor
 
     def period(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> PeriodCheck:
         track = self.by_name[message]
@@ -197,13 +232,14 @@ class BusView(can.Listener):
             tests.append((f"== {equal:g} ± {tol:g}", lambda v: abs(v - equal) <= tol))
         if not tests:
             raise ValueError("wait_for needs a condition, above, below or equal")
-        track = self._track_of(signal)
+        track = self._decoded(self._track_of(signal))
         i = track.names.index(signal)
         start = len(track.values)
         deadline = time.monotonic() + timeout / self.time_scale
         last = None
         with self.lock:
             while True:
+                track.decode_pending()
                 for k in range(start, len(track.values)):
                     values = track.values[k]
                     if values is None or not track.valid[k]:

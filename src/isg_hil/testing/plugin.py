@@ -53,6 +53,7 @@ LIMITS_KEY = pytest.StashKey[dict]()
 INCONCLUSIVE = "inconclusive: "
 BENCH_OVERRAN = INCONCLUSIVE + "the bench overran"
 HCU_STARVED = INCONCLUSIVE + "the HCU under test waited"
+VIEW_CATCH_UP_S = 3.0        # at most this long a query waits for the view to catch up with the bus
 
 
 def pytest_addoption(parser):
@@ -224,7 +225,11 @@ class BenchRun:
         return self.view.contract
 
     def now(self) -> float:
-        return self.process.now()
+        """Simulated time now, once the view has received the frames sent up to now (a window of
+        the view that ends here is then complete)."""
+        wall = time.time()
+        self.view.wait_until_seen(wall, VIEW_CATCH_UP_S)
+        return self.process.sim_time(wall)
 
     def sleep(self, seconds: float) -> None:
         """Let `seconds` of simulated time pass."""
@@ -256,6 +261,7 @@ class BenchRun:
         """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
         duration = self.process.params.scenario.duration_s
         self.summary = self.process.wait_done(duration / self.process.time_scale + 60.0)
+        self.view.wait_until_seen(time.time(), VIEW_CATCH_UP_S)    # the HCU still sends: the view catches up
         return self.summary
 
     def stop(self) -> dict | None:
