@@ -208,10 +208,11 @@ def without_isg_hil(script: Path) -> str:
 
 @pytest.fixture(scope="module")
 def plain_hcu_runs(tmp_path_factory):
-    """Two nested harness runs at 1x against the plain HCU through the socketcand endpoint, side by side
-    (two benches at 1x leave the cores idle most of the time; four, with -n 3 beside it, failed once):
-    the driver told the HCU's description, and told ours."""
-    runs = {}
+    """Two nested harness runs at 1x against the plain HCU through the socketcand endpoint, one after
+    the other: the driver told the HCU's description, and told ours. Side by side they failed on a
+    slow day (2026-12-16: a 43-45 ms gap of the plain HCU's frames, at normal priority, that no
+    watcher saw), so they no longer share the two cores."""
+    done = {}
     for knowledge, selection in (("described", PLAIN_SELECTION), ("ours", PLAIN_SELECTION[2:])):
         where = tmp_path_factory.mktemp(f"plain-{knowledge}")
         junit, out = where / "junit.xml", where / "results"
@@ -219,12 +220,8 @@ def plain_hcu_runs(tmp_path_factory):
         command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selection, "--time-scale", "1",
                    "--harness-out", str(out), "--junitxml", str(junit), "--hcu-cmd", without_isg_hil(PLAIN),
                    "--hcu-via", "socketcand", "--hcu-knowledge", spec]
-        runs[knowledge] = (subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                            text=True), junit)
-    done = {}
-    for knowledge, (proc, junit) in runs.items():
-        output, _ = proc.communicate(timeout=600)
-        done[knowledge] = (subprocess.CompletedProcess(proc.args, proc.returncode, output, ""), junit)
+        proc = subprocess.run(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=600)
+        done[knowledge] = (subprocess.CompletedProcess(proc.args, proc.returncode, proc.stdout, ""), junit)
     return done
 
 
