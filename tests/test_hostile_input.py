@@ -64,17 +64,9 @@ def test_random_frames_never_crash_the_hcu_and_never_pass_unchecked(wire):
 @settings(max_examples=100, deadline=None)
 @given(frames)
 def test_random_frames_never_crash_the_bus_view(wire):
-    import threading
 
-    view = BusView.__new__(BusView)              # the view without a live bus: feed it directly
-    view.contract, view.time_scale, view.t0_wall = CONTRACT, 1.0, 0.0
-    from isg_hil.testing.busview import _Track
-
-    view.tracks = {c.frame_id: _Track(c) for c in CONTRACT.commands + CONTRACT.status}
-    view.by_name = {t.codec.name: t for t in view.tracks.values()}
-    view.signal_owner = {n: t for t in view.tracks.values() for n in t.names}
-    view.unknown_frames = 0
-    view.lock = threading.Condition()
+    view = BusView(None, CONTRACT)               # the view without a live bus: feed it directly
+    view.t0_wall = 0.0
     for msg in wire:
         view.on_message_received(msg)
     for name in view.by_name:

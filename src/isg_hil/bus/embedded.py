@@ -80,7 +80,9 @@ class EmbeddedBus:
         from isg_hil.bus.socketcand import DEFAULT_BUS_NAME
 
         return {"CAN_INTERFACE": "socketcand", "CAN_CHANNEL": DEFAULT_BUS_NAME,
-                "CAN_CONFIG": json.dumps({"host": LOOPBACK, "port": self.socketcand_port}),
+                # tcp_tune: python-can's client then sets TCP_NODELAY and TCP_QUICKACK; without them
+                # Nagle's algorithm can hold a command frame until the relay's delayed ACK (40 ms)
+                "CAN_CONFIG": json.dumps({"host": LOOPBACK, "port": self.socketcand_port, "tcp_tune": True}),
                 "ISG_HIL_SOCKETCAND": channel_url(self.socketcand_port)}
 
     def stop(self) -> None:

@@ -81,7 +81,8 @@ class _Track:
 
 
 class BusView(can.Listener):
-    def __init__(self, bus: can.BusABC, contract: BusContract, time_scale: float = 1.0):
+    def __init__(self, bus: can.BusABC | None, contract: BusContract, time_scale: float = 1.0):
+        """`bus` None: no Notifier; frames are fed to `on_message_received` by the caller."""
         self.bus, self.contract, self.time_scale = bus, contract, time_scale
         self.tracks = {c.frame_id: _Track(c) for c in contract.commands + contract.status}
         self.by_name = {t.codec.name: t for t in self.tracks.values()}
@@ -90,7 +91,7 @@ class BusView(can.Listener):
         self.t0_wall: float | None = None    # wall time of simulated t = 0
         self.latest_wall = -np.inf           # send time of the newest frame received
         self.lock = threading.Condition()
-        self.notifier = can.Notifier(bus, [self], timeout=0.05)
+        self.notifier = can.Notifier(bus, [self], timeout=0.05) if bus is not None else None
 
     # --- receiving (Notifier thread) ----------------------------------------------------------
     def on_message_received(self, msg: can.Message) -> None:
@@ -105,7 +106,8 @@ class BusView(can.Listener):
             self.lock.notify_all()
 
     def close(self) -> None:
-        self.notifier.stop()
+        if self.notifier is not None:
+            self.notifier.stop()
 
     # --- time -------------------------------------------------------------------------------
     def sim(self, wall: float) -> float:
