@@ -16,7 +16,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
-# time scale of these nested harness runs (CI runs the harness itself at 5x; 8x measured to pass);
+# time scale of these nested harness runs (CI runs the harness itself at 3x; these at 5x end inconclusive
+# when their bench overruns, as six of them did on 2026-12-16);
 # ISG_HIL_NESTED_TIME_SCALE=1 runs them at real time (harness/README.md quotes such a run)
 SCALE = os.environ.get("ISG_HIL_NESTED_TIME_SCALE", "5")
 
