@@ -28,6 +28,9 @@ from isg_hil.bus.codec import BusContract, MessageCodec
 from isg_hil.bus.supervision import MessageSupervisor
 
 
+CATCH_UP_S = 3.0        # at most this long a query waits for the view to catch up with the bus
+
+
 class ConditionTimeout(AssertionError):
     """A waited-for signal condition did not come true in time."""
 
@@ -189,7 +192,7 @@ class BusView(can.Listener):
         start = self.now()
         time.sleep(seconds / self.time_scale)
         end_wall = time.time()
-        self.wait_until_seen(end_wall, 3.0)
+        self.wait_until_seen(end_wall, CATCH_UP_S)
         end = self.sim(end_wall)
         return {name: self.table(name, start, end) for name in (messages or list(self.by_name))}
 

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import pytest
 
+from isg_hil.testing.busview import CATCH_UP_S
 from isg_hil.testing.faults import Fault
 
 RESULTS_KEY = pytest.StashKey[list]()
@@ -53,7 +54,6 @@ LIMITS_KEY = pytest.StashKey[dict]()
 INCONCLUSIVE = "inconclusive: "
 BENCH_OVERRAN = INCONCLUSIVE + "the bench overran"
 HCU_STARVED = INCONCLUSIVE + "the HCU under test waited"
-VIEW_CATCH_UP_S = 3.0        # at most this long a query waits for the view to catch up with the bus
 
 
 def pytest_addoption(parser):
@@ -228,7 +228,7 @@ class BenchRun:
         """Simulated time now, once the view has received the frames sent up to now (a window of
         the view that ends here is then complete)."""
         wall = time.time()
-        self.view.wait_until_seen(wall, VIEW_CATCH_UP_S)
+        self.view.wait_until_seen(wall, CATCH_UP_S)
         return self.process.sim_time(wall)
 
     def sleep(self, seconds: float) -> None:
@@ -261,7 +261,7 @@ class BenchRun:
         """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
         duration = self.process.params.scenario.duration_s
         self.summary = self.process.wait_done(duration / self.process.time_scale + 60.0)
-        self.view.wait_until_seen(time.time(), VIEW_CATCH_UP_S)    # the HCU still sends: the view catches up
+        self.view.wait_until_seen(time.time(), CATCH_UP_S)    # the HCU still sends: the view catches up
         return self.summary
 
     def stop(self) -> dict | None:
