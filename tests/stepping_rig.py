@@ -6,7 +6,7 @@ schedule of `tests/data/stepping_reference.npz` and compares every frame the pla
 instant, ID and bytes), the per-cycle log and the timeseries with what that file holds, bit for bit.
 The file was recorded by the per-step plant shell (one 1 ms step at a time, the shell before the
 event-driven one), in closed loop with our HCU (`HcuNode`) stepping in the same simulated world at a
-phase of its own; `python tests/stepping_rig.py` records it anew (only meaningful when the plant's
+phase of its own; `python tests/stepping_rig.py` records it anew with the current shell (only meaningful when the plant's
 behaviour is meant to change).
 
 No wall time is read anywhere: the time scale is 1, so simulated seconds are the world's seconds.
@@ -71,6 +71,33 @@ class World:
             node.bus.now = at
             node.step()
             self.hcu = (node, at + node.cycle_s)
+
+
+class WorldTimebase:
+    """The world's clock as the plant's `Timebase`: waiting moves the world to the deadline or to the
+    next HCU frame's arrival, whichever comes first."""
+
+    wakes_for_frames = True
+
+    def __init__(self, world: World):
+        self.world = world
+
+    def perf(self) -> float:
+        return self.world.now
+
+    wall = perf
+
+    def sleep(self, seconds: float) -> None:
+        self.world.advance(self.world.now + seconds)
+
+    def wait(self, deadline: float) -> bool:
+        world = self.world
+        arrival = world.next_arrival()
+        if arrival is not None and arrival < deadline:
+            world.advance(arrival)
+            return True
+        world.advance(deadline)
+        return False
 
 
 class PlantSideBus(can.BusABC):
@@ -179,7 +206,8 @@ def build_plant(world: World, **realtime):
 
     cal, opts, cycle, contract = plant_inputs()
     plant = PlantProcess(PlantSideBus(world), {"interface": "sim", "channel": "sim"}, contract, cal, cycle, opts,
-                         RealtimeOptions(time_scale=1.0, hcu_wait_s=5.0, **realtime))
+                         RealtimeOptions(time_scale=1.0, hcu_wait_s=5.0, priority=False, **realtime),
+                         timebase=WorldTimebase(world))
     plant.injector = injector = FaultInjector(contract, 1.0)
     plant.on_cycle = fault_control(plant, injector)
     return plant
@@ -195,7 +223,7 @@ def outputs(world: World, plant, result) -> dict[str, np.ndarray]:
     log = np.column_stack([result.v, result.alpha, result.beta, result.soc, result.engine_on, result.fuel_g,
                            result.distance_m_log])
     return {"sent_t": np.array([s[0] for s in sent]), "sent_id": np.array([s[1] for s in sent], dtype=np.uint16),
-            "sent_data": np.array([(s[2] + bytes(8))[:8] for s in sent], dtype="S8"),
+            "sent_data": _bytes_array([s[2] for s in sent]),
             "sent_len": np.array([len(s[2]) for s in sent], dtype=np.uint8),
             "log": log, "timeseries": np.asarray(result.timeseries, dtype=float),
             "state": np.frombuffer(plant.records.state.tobytes(), dtype=np.uint8),
@@ -218,16 +246,34 @@ def record_reference(run_plant) -> dict[str, np.ndarray]:
     plant, result = run_plant(world)
     inputs = hcu_bus.inputs
     return {"in_t": np.array([i[0] for i in inputs]), "in_id": np.array([i[1] for i in inputs], dtype=np.uint16),
-            "in_data": np.array([i[2] for i in inputs], dtype="S8"), **outputs(world, plant, result)}
+            "in_data": _bytes_array([i[2] for i in inputs]), "in_len": np.array([len(i[2]) for i in inputs], dtype=np.uint8),
+            **outputs(world, plant, result)}
+
+
+def _bytes_array(payloads) -> np.ndarray:
+    """Payloads of up to 8 bytes as rows of 8 (zero-padded; the lengths are kept beside)."""
+    return np.frombuffer(b"".join((p + bytes(8))[:8] for p in payloads), dtype=np.uint8).reshape(-1, 8)
 
 
 def replay_world(reference) -> World:
     """A world whose HCU frames are the reference's inputs, open loop."""
     world = World()
-    for t, frame_id, data in zip(reference["in_t"], reference["in_id"], reference["in_data"]):
-        world.deliver(world.to_plant, float(t), frame_of(float(t), int(frame_id), bytes(data)))
+    for t, frame_id, data, n in zip(reference["in_t"], reference["in_id"], reference["in_data"], reference["in_len"]):
+        world.deliver(world.to_plant, float(t), frame_of(float(t), int(frame_id), bytes(data[:n])))
     return world
 
 
+def run_in(world: World):
+    plant = build_plant(world)
+    return plant, plant.run()
+
+
+def main() -> int:
+    data = record_reference(run_in)
+    np.savez_compressed(REFERENCE, **data)
+    print(f"{REFERENCE}: {len(data['in_t'])} HCU frames in, {len(data['sent_t'])} frames out, {len(data['log'])} cycles")
+    return 0
+
+
 if __name__ == "__main__":
-    sys.exit("record with the shell whose behaviour is the reference (see the module docstring)")
+    sys.exit(main())

@@ -121,3 +121,47 @@ def test_a_dbc_without_the_e2e_layout_is_refused(tmp_path):
     path.write_text(text)
     with pytest.raises(ContractError, match="EMS_Status_Counter at bit 8, 4 bits"):
         BusContract(path)
+
+
+def _fields_from(codec, data):
+    """A dataclass instance with random values (in range and beyond) on the codec's fields."""
+    target = VehicleStatus() if codec.sender != "HCU" else HcuCommands()
+    for b in codec.bindings:
+        span = b.maximum - b.minimum
+        physical = data.draw(st.floats(b.minimum - 0.2 * span, b.maximum + 0.2 * span, allow_nan=False))
+        value = physical * b.to_si
+        setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
+    return target
+
+
+@settings(max_examples=600, deadline=None)
+@given(st.sampled_from(CONTRACT.status + CONTRACT.commands), st.data())
+def test_the_shift_codec_encodes_the_bytes_cantools_encodes(codec, data):
+    source = _fields_from(codec, data)
+    counter = data.draw(st.integers(0, 40))
+    values = {codec.crc_signal: 0, codec.counter_signal: counter % 16}
+    for b in codec.bindings:
+        value = getattr(source, b.field) / b.to_si
+        values[b.signal] = min(max(value, b.minimum), b.maximum)
+    expected = bytearray(codec.message.encode(values, scaling=True, padding=False, strict=False))
+    expected[0] = compute_profile2_crc(expected, codec.data_id)
+    assert codec.encode(source, counter) == bytes(expected)
+
+
+@settings(max_examples=600, deadline=None)
+@given(st.sampled_from(CONTRACT.status + CONTRACT.commands), st.data())
+def test_the_shift_codec_decodes_the_values_cantools_decodes(codec, data):
+    payload = data.draw(st.binary(min_size=codec.length, max_size=codec.length))
+    expected = codec.message.decode(payload, decode_choices=False, scaling=True)
+    in_range = all(b.minimum <= expected[b.signal] <= b.maximum for b in codec.bindings)
+    target = VehicleStatus() if codec.sender != "HCU" else HcuCommands()
+    before = dataclasses.replace(target)
+    assert codec.decode_plausible_into(payload, target) == in_range
+    if not in_range:
+        assert target == before                                   # an implausible frame is not used
+    codec.decode_into(payload, target)
+    for b in codec.bindings:
+        value = expected[b.signal] * b.to_si
+        want = value if b.kind is float else b.kind(round(value))
+        got = getattr(target, b.field)
+        assert type(got) is type(want) and (got == want or got != got and want != want), b.field

@@ -85,16 +85,16 @@ def bench_sweep(n: int, t_to: float | None, baseline_n: int = 4) -> dict:
 
 
 def bench_realtime(seconds: float, period_s: float = 0.001) -> dict:
-    from isg_hil.realtime import DeadlineClock
+    from isg_hil.realtime import EventClock
     from isg_hil.realtime.loop import try_realtime_priority
 
     features = try_realtime_priority()
     steps = int(seconds / period_s)
-    clock = DeadlineClock(period_s, capacity=steps + 1)
+    clock = EventClock(period_s, capacity=steps + 1)
     clock.features = features
     clock.start()
-    for _ in range(steps):
-        clock.wait_next()
+    for n in range(steps):
+        clock.wait_for(n)
     ours = clock.stats()
     # the naive loop: sleep one period after the previous step; its lateness is each step's start
     # against one period after the previous one (its drift is not even counted)

@@ -10,7 +10,7 @@ ECUs, HCU and plant, over the records of `records`.
 
 `run_cycles` is the offline loop and each sweep variant: all four in one compiled call over a range
 of cycles. On the bus the plant process calls `plant_side_cycle` (sense and actuate, with the
-commands the HCU sent) once per controller cycle and `plant_steps` once per plant step, and the
+commands the HCU sent) once per controller cycle and `plant_steps` once per cycle for its plant steps, and the
 HCU process calls `hcu_step` itself (`hcu.strategy.Hcu`). Besides the per-cycle log and the 20 Hz
 rows (filled when the arrays are not empty), each cycle adds to the figures a sweep needs without
 the log: the squared speed error, the cycles outside the regulation's tolerance band and the pedal
@@ -192,8 +192,12 @@ def plant_side_cycle(params, states, statuses, commands, k, speed, gears, clutch
 
 @compiled
 def plant_steps(params, states, steps):
-    """`steps` plant steps with this cycle's actuators held."""
-    advance(params[0], states[0], steps)
+    """`steps` plant steps with this cycle's actuators held, one `advance` each: the bus plant's
+    energy, fuel and distance integrals are summed step by step, as they always were on the bus
+    (the offline loop's one `advance` per cycle rounds them differently in the last bits)."""
+    p, s = params[0], states[0]
+    for _ in range(steps):
+        advance(p, s, 1)
 
 
 @compiled

@@ -55,7 +55,7 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
                                        f"in {len(bus.get('safe_state_events', []))} event(s)"),
         *([("safe-state events: causes", _causes(bus["safe_state_causes"]))] if bus.get("safe_state_causes") else []),
         ("E2E errors", str(bus["e2e_errors"])),
-        ("bench stalls (steps >= 1 ms late)",
+        ("bench stalls (events >= 1 ms late)",
          "none" if worst is None else f"{len(stalls) + bus.get('bench_stalls_dropped', 0)}, "
                                       f"worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"),
     ]
@@ -69,11 +69,17 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
     if loop:
         from isg_hil.realtime.loop import kept_time, missed_pct
 
-        rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} of {loop.get('steps', 0)} steps "
+        events = loop.get("events", loop.get("steps", 0))
+        rows.append(("plant loop deadline misses", f"{loop.get('deadline_misses', 0)} of {events} wakes "
                                                     f"({missed_pct(loop):.1f} %), worst "
                                                     f"{loop.get('jitter_us_max', 0) / 1e3:.1f} ms late"))
         rows.append(("bench kept the time scale", "yes" if kept_time(loop) else
                      "NO: not a real-time result; lower --time-scale"))
+    cpu = bus.get("cpu_per_sim_s")
+    if cpu:
+        shown = [f"{name} {value:.3f}" for name, value in cpu.items() if value is not None and name != "model"]
+        floor = f" (the compiled model itself {cpu['model']:.4f})" if cpu.get("model") is not None else ""
+        rows.append(("CPU s per simulated s", ", ".join(shown) + floor))
     for name, m in bus.get("memory", {}).get("processes", {}).items():
         growth = f", {m['growth_pct']:+.1f} % after the first cycle" if "growth_pct" in m else ""
         rows.append((f"memory: {name}", f"{m['max_MB']:.0f} MB max{growth}"))

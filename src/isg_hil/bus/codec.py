@@ -7,6 +7,11 @@ convert to the SI unit of that field (`rpm` -> rad/s, `%` -> fraction, ...). Eve
 E2E profile 2 layout: byte 0 a CRC-8 computed by `cantools.autosar`, bits 8..11 an alive counter;
 the message's data ID, cycle time and safe state are DBC attributes.
 
+Frames are packed and unpacked here with integer shifts (every signal is an Intel integer signal,
+which the contract checks), each value scaled by its own cantools conversion object: cantools'
+`Message.encode`/`decode` build dictionaries per frame and cost a real-time loop several times
+more. `tests/test_bus_contract.py` holds both paths to the same bytes and values.
+
 A DBC that breaks these rules is refused at load with a one-line `ContractError`.
 """
 
@@ -77,22 +82,31 @@ class MessageCodec:
         self.crc = Profile2Crc(self.data_id, self.length)    # = cantools' compute_profile2_crc, by table
         self.crc_signal = f"{self.name}_CRC"
         self.counter_signal = f"{self.name}_Counter"
-        self._raw = {self.crc_signal: 0, self.counter_signal: 0}
+        self.layout = [(b, *_intel_layout(message.get_signal_by_name(b.signal))) for b in bindings]
 
     def encode(self, source, counter: int) -> bytes:
         """The frame payload for the fields of `source`, with `counter` and its CRC.
 
-        Values are clamped into the DBC range here (the range is checked once per value, not by
-        cantools' strict mode), so an out-of-range value saturates instead of wrapping around.
+        Values are clamped into the DBC range here, so an out-of-range value saturates instead of
+        wrapping around; the raw value is the signal's own cantools conversion of it.
         """
-        data = self._raw
-        for b in self.bindings:
+        bits = (counter % COUNTER_MODULO) << 8                  # the alive counter: bits 8..11
+        for b, conversion, start, mask, _ in self.layout:
             value = getattr(source, b.field) / b.to_si
-            data[b.signal] = b.minimum if value < b.minimum else b.maximum if value > b.maximum else value
-        data[self.counter_signal] = counter % COUNTER_MODULO
-        payload = bytearray(self.message.encode(data, scaling=True, padding=False, strict=False))
+            value = b.minimum if value < b.minimum else b.maximum if value > b.maximum else value
+            bits |= (conversion.numeric_scaled_to_raw(value) & mask) << start
+        payload = bytearray(bits.to_bytes(8, "little")[:self.length])
         payload[0] = self.crc(payload)
         return bytes(payload)
+
+    def _values(self, payload: bytes):
+        """(binding, physical DBC value) of each signal of a frame of the right length."""
+        bits = int.from_bytes(payload, "little")
+        for b, conversion, start, mask, sign in self.layout:
+            raw = (bits >> start) & mask
+            if raw & sign:
+                raw -= mask + 1
+            yield b, conversion.raw_to_scaled(raw, False)
 
     def crc_ok(self, payload: bytes) -> bool:
         return len(payload) == self.length and payload[0] == self.crc(payload)
@@ -103,26 +117,31 @@ class MessageCodec:
 
     def decode_into(self, payload: bytes, target) -> None:
         """Write the frame's signals into the fields of `target` (decoded once, in SI units)."""
-        values = self.message.decode(payload, decode_choices=False, scaling=True)
-        for b in self.bindings:
-            value = values[b.signal] * b.to_si
+        for b, physical in self._values(payload):
+            value = physical * b.to_si
             setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
 
     def decode_plausible_into(self, payload: bytes, target) -> bool:
         """Like `decode_into`, but only if every signal lies inside its DBC range; False otherwise
         (an implausible frame is used no more than a corrupt one, and `target` is left untouched)."""
-        values = self.message.decode(payload, decode_choices=False, scaling=True)
-        for b in self.bindings:
-            if not b.minimum <= values[b.signal] <= b.maximum:
+        values = list(self._values(payload))
+        for b, physical in values:
+            if not b.minimum <= physical <= b.maximum:
                 return False
-        for b in self.bindings:
-            value = values[b.signal] * b.to_si
+        for b, physical in values:
+            value = physical * b.to_si
             setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
         return True
 
     def apply_safe_values(self, target) -> None:
         for b in self.bindings:
             setattr(target, b.field, b.safe_value if b.kind is float else b.kind(round(b.safe_value)))
+
+
+def _intel_layout(signal) -> tuple:
+    """(conversion, start bit, mask, sign bit or 0) of an Intel integer signal in a little-endian payload."""
+    mask = (1 << signal.length) - 1
+    return signal.conversion, signal.start, mask, (1 << (signal.length - 1)) if signal.is_signed else 0
 
 
 def _attribute(message, name: str):
@@ -192,6 +211,9 @@ class BusContract:
                 raise ContractError(f"{where}: signal {s.name} has unit '{s.unit}' (known: {', '.join(u for u in UNIT_TO_SI if u)})")
             if s.minimum is None or s.maximum is None:
                 raise ContractError(f"{where}: signal {s.name} has no range")
+            if s.byte_order != "little_endian" or s.is_float or s.is_multiplexer or s.multiplexer_ids:
+                raise ContractError(f"{where}: signal {s.name} must be an Intel (little-endian) integer signal, "
+                                    "not multiplexed")
             seen[name] = message.name
             to_si = UNIT_TO_SI[unit]
             raw_start = s.raw_initial if s.raw_initial is not None else 0

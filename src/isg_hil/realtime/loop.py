@@ -1,18 +1,21 @@
-"""A drift-free periodic clock for one loop thread.
+"""Drift-free deadlines on a step grid for one loop thread, woken by the bus or by the next deadline.
 
-The n-th step is due at `t0 + n * period` on `time.perf_counter` (monotonic), so sleep errors never
-accumulate. Waiting sleeps until `spin_s` before the deadline, then spins: `time.sleep` alone wakes
-a few hundred microseconds late on Linux, the spin takes that error away at the cost of a little CPU
-(at most a tenth of the period: at a high time scale the HCU and the bus need the cores more
-than the plant needs a sharp start). `try_realtime_priority` adds SCHED_FIFO where permitted.
-A late step is not skipped (simulated time stays exact); later steps run back to back until the
-loop has caught up. The lateness of each step's start is recorded for the jitter statistics; a step
-that starts a whole period or more late is a deadline miss.
+Step n of a loop is due at `t0 + n * step` on a monotonic clock, so sleep errors never accumulate.
+A loop does not wake every step: it waits for the step of its next event (`EventClock.wait_for`),
+in `select` on its bus's socket, so a frame that arrives meanwhile wakes it at once. Waiting only
+sleeps by default; `spin_s` adds a spin before each deadline, at most a tenth of a step (the CPU is
+shared with the peers; BENCHMARKS.md has what a spin buys at each time scale). A late event is not
+skipped (simulated time stays exact); later events run back to back until the loop has caught up.
+The lateness of each wake is recorded for the jitter statistics; one a whole step or more late is a
+deadline miss. The clock reads time through a `Timebase`: the system's (`SystemTimebase`), or a
+simulated one in the tests, so that a shell can be run with no wall time at all.
+`try_realtime_priority` adds SCHED_FIFO where permitted.
 """
 
 from __future__ import annotations
 
 import os
+import select
 import sys
 import time
 from dataclasses import dataclass
@@ -25,7 +28,8 @@ SPIN_SHARE = 0.1      # never spin more than this share of the period: the CPU i
 
 @dataclass
 class LoopStats:
-    steps: int
+    steps: int                  # steps the loop went through (each event wake is one of them)
+    events: int                 # wakes at an event's deadline
     deadline_misses: int
     jitter_us_p50: float
     jitter_us_p99: float
@@ -33,7 +37,7 @@ class LoopStats:
     realtime_features: list
 
     def as_dict(self) -> dict:
-        return {"steps": self.steps, "deadline_misses": self.deadline_misses,
+        return {"steps": self.steps, "events": self.events, "deadline_misses": self.deadline_misses,
                 "jitter_us_p50": round(self.jitter_us_p50, 1), "jitter_us_p99": round(self.jitter_us_p99, 1),
                 "jitter_us_max": round(self.jitter_us_max, 1), "realtime": self.realtime_features}
 
@@ -81,7 +85,7 @@ def try_realtime_priority() -> list[str]:
     SCHED_RESET_ON_FORK: children (a dashboard, somebody's `--hcu-cmd`) start as normal tasks.
 
     Returns what is in effect, for the summary."""
-    features = ["absolute deadlines", "sleep then spin"]
+    features = ["absolute deadlines", "event wakes"]
     if sys.platform == "linux" and reduce_timer_slack():
         features.append("timer slack 1 us")
     if os.environ.get("ISG_HIL_SCHED_FIFO", "1") != "0" and hasattr(os, "sched_setscheduler"):
@@ -96,12 +100,12 @@ def try_realtime_priority() -> list[str]:
     return features
 
 
-HELD_MAX_MISSED_PCT = 10.0   # more plant steps than this a period or more late: the bench did not keep time
+HELD_MAX_MISSED_PCT = 10.0   # more plant events than this a step or more late: the bench did not keep time
 
 
 def missed_pct(loop: dict) -> float:
-    """The share of plant steps that started a step period or more late (`bus.loop`), in %."""
-    return 100.0 * loop.get("deadline_misses", 0) / max(1, loop.get("steps", 0))
+    """The share of the plant's event wakes that came a step period or more late (`bus.loop`), in %."""
+    return 100.0 * loop.get("deadline_misses", 0) / max(1, loop.get("events", loop.get("steps", 0)))
 
 
 def kept_time(loop: dict) -> bool:
@@ -110,52 +114,92 @@ def kept_time(loop: dict) -> bool:
     return missed_pct(loop) <= HELD_MAX_MISSED_PCT
 
 
-class DeadlineClock:
-    def __init__(self, period_s: float, spin_s: float = 200e-6, capacity: int = 1 << 16):
-        if period_s <= 0:
-            raise ValueError("period must be > 0")
-        self.period = period_s
-        self.spin = min(spin_s, SPIN_SHARE * period_s)
+class SystemTimebase:
+    """The machine's clocks; `wait` sleeps in `select` on the bus's socket where it has one."""
+
+    perf = staticmethod(time.perf_counter)     # monotonic seconds: the deadlines
+    wall = staticmethod(time.time)             # epoch seconds: frame timestamps
+    sleep = staticmethod(time.sleep)
+
+    def __init__(self, bus=None):
+        try:
+            self.fd = bus.fileno() if bus is not None else None
+        except (NotImplementedError, AttributeError, OSError):
+            self.fd = None                     # a bus without a socket: its frames are read at events
+        self.wakes_for_frames = self.fd is not None
+
+    def wait(self, deadline: float) -> bool:
+        """Sleep until `deadline` (perf seconds) or until the bus has a frame; True for a frame."""
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return False
+        if self.fd is None:
+            time.sleep(left)
+            return False
+        readable, _, _ = select.select((self.fd,), (), (), left)
+        return bool(readable)
+
+
+class EventClock:
+    """Steps of `step_s` from `start()`; the loop waits for the steps its events fall on."""
+
+    def __init__(self, step_s: float, spin_s: float = 0.0, capacity: int = 1 << 16, timebase=None):
+        if step_s <= 0:
+            raise ValueError("step must be > 0")
+        self.period = step_s
+        self.spin = min(spin_s, SPIN_SHARE * step_s)
+        self.timebase = timebase if timebase is not None else SystemTimebase()
         self.t0 = 0.0
-        self.n = 0
+        self.last = -1                          # the last step waited for
         self.lateness = StreamQuantiles(capacity, keep_recent=capacity // 4)
         self.misses = 0
-        self.features = ["absolute deadlines", "sleep then spin"]
+        self.features = ["absolute deadlines", "event wakes"]
 
     def start(self) -> None:
-        self.t0 = time.perf_counter()
-        self.n = 0
+        self.t0 = self.timebase.perf()
+        self.last = -1
 
-    def due(self, n: int | None = None) -> float:
-        return self.t0 + (self.n if n is None else n) * self.period
+    def due(self, n: int) -> float:
+        return self.t0 + n * self.period
 
-    def wait_next(self) -> float:
-        """Block until the next step is due; returns its lateness in seconds."""
-        due = self.t0 + self.n * self.period
-        now = time.perf_counter()
-        if now < due - self.spin:
-            time.sleep(due - self.spin - now)
-        elif now >= due:
-            # late: the step runs at once, but first lets any peer of the same priority run (under
+    def step_at(self, now: float) -> int:
+        """The first step due at or after `now`: where a frame read at `now` belongs."""
+        n = max(0, int((now - self.t0) / self.period))
+        while n > 0 and self.due(n - 1) >= now:
+            n -= 1
+        while self.due(n) < now:
+            n += 1
+        return n
+
+    def wait_for(self, n: int, on_frame=None) -> float:
+        """Block until step `n` is due; `on_frame(step)` is called for each wake by a frame meanwhile,
+        with the step the frame belongs to (at most `n`). Returns the lateness at step `n` in seconds."""
+        tb, due = self.timebase, self.t0 + n * self.period
+        wake = due - self.spin
+        while True:
+            now = tb.perf()
+            if now >= wake:
+                break
+            if tb.wait(wake) and on_frame is not None:
+                on_frame(min(self.step_at(tb.perf()), n))
+        if now < due:
+            while now < due:                    # the spin, if any
+                now = tb.perf()
+        elif now - due >= self.period:
+            # late: the event runs at once, but first lets any peer of the same priority run (under
             # SCHED_FIFO a loop catching up would otherwise keep its core from the HCU and the relay)
             os.sched_yield()
-        while True:
-            now = time.perf_counter()
-            if now >= due:
-                break
         late = now - due
-        self._record(late)
-        self.n += 1
-        return late
-
-    def _record(self, late: float) -> None:
         if late >= self.period:
             self.misses += 1
         self.lateness.add(late)
+        self.last = n
+        return late
 
     def stats(self) -> LoopStats:
         late = self.lateness
+        steps = self.last + 1
         if late.count == 0:
-            return LoopStats(0, 0, 0.0, 0.0, 0.0, self.features)
+            return LoopStats(steps, 0, 0, 0.0, 0.0, 0.0, self.features)
         p50, p99 = late.percentiles([50, 99])
-        return LoopStats(late.count, self.misses, p50 * 1e6, p99 * 1e6, late.max * 1e6, self.features)
+        return LoopStats(steps, late.count, self.misses, p50 * 1e6, p99 * 1e6, late.max * 1e6, self.features)

@@ -28,6 +28,7 @@ from isg_hil.run_inputs import hcu_knowledge, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
+from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.freeze import FreezeProbes
 from isg_hil.realtime.loop import kept_time, missed_pct
 from isg_hil.shell.overruns import explain_safe_states
@@ -150,6 +151,7 @@ def cmd_run(args) -> int:
         stack.callback(hcu.stop)
         plant.hcu_pid = hcu.pid
         plant.watch = hcu.died
+        plant.cpu = CpuClock({"hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})})
         waited = {"hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})}
         # a sample counts when a thread waited two HCU cycles of wall time in it (at most half a sample):
         # a shorter wait cannot starve a receiver, and a loaded host gives every process short ones

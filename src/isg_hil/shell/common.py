@@ -40,8 +40,9 @@ class StopFlag:
         self.event.set()
 
 
-def frame(frame_id: int, payload: bytes) -> can.Message:
-    return can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False, is_rx=False, timestamp=time.time())
+def frame(frame_id: int, payload: bytes, timestamp: float | None = None) -> can.Message:
+    return can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False, is_rx=False,
+                       timestamp=time.time() if timestamp is None else timestamp)
 
 
 def _percentiles_ms(counts_us: Counter, qs) -> list[float]:

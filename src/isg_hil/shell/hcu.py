@@ -23,7 +23,7 @@ import can
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
-from isg_hil.realtime import DeadlineClock
+from isg_hil.realtime import EventClock
 from isg_hil.realtime.loop import try_realtime_priority
 from isg_hil.shell.common import ShellError, StopFlag, frame
 from isg_hil.signals import IsgMode
@@ -98,12 +98,12 @@ class HcuNode:
     def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
         """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""
         gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
-        clock = DeadlineClock((period_s or self.cycle_s) / self.time_scale)
+        clock = EventClock((period_s or self.cycle_s) / self.time_scale)    # sleeps: frames wait in the socket
         clock.features = try_realtime_priority()
         clock.start()
         n = 0
         while not self.stop and (max_cycles is None or n < max_cycles):
-            clock.wait_next()
+            clock.wait_for(n)
             self.step()
             n += 1
 

@@ -1,24 +1,35 @@
 """The plant process: plant, EMS/MCU/TCU/BMS, chassis nodes, driver and drive cycle on a bus.
 
-One loop thread does everything, on a drift-free clock (`DeadlineClock`): the n-th plant step is
-due at t0 + n·dt/K in wall time (K = time scale). Every plant step it drains the bus and checks
-each HCU frame (CRC, alive counter); every controller cycle it
+One loop thread does everything, on a drift-free step grid (`EventClock`: plant step n is due at
+t0 + n·dt/K in wall time, K = time scale), and it works only at events: the start of a controller
+cycle, a status frame due (each message at its DBC cycle time, at its own offset in the cycle, so
+the frames of one cycle do not all leave in the same plant step), a frame from the HCU, and a fault
+of the injector that acts per step (delayed frames, a flood). Between events it sleeps in `select`
+on the bus's socket. At the start of controller cycle k it
 
-1. supervises the four HCU command messages (3 cycles without a fresh frame: timed out) and, for
+1. integrates the previous cycle's plant steps in one compiled call (`loop.plant_steps`: the
+   actuators are held through a cycle, so nothing between the events needs them one by one);
+2. supervises the four HCU command messages (3 cycles without a fresh frame: timed out) and, for
    an ECU whose command message is timed out, substitutes the DBC start values (the safe state:
    no ISG torque, engine torque request dropped to idle control, clutch opened; the BMS holds its
    contactor state, see the DBC comments);
-2. runs the plant side of the closed loop (`loop.plant_side_cycle`: the driver, the status the
-   frames carry, the ECUs applying the latest commands), the same compiled code the offline loop runs;
+3. runs the plant side of the closed loop (`loop.plant_side_cycle`: the driver, the status the
+   frames carry, the ECUs applying the latest commands), the same compiled code the offline loop runs.
 
-and every plant step it sends the status messages due in that step (each message has its own
-offset in the cycle, at its DBC cycle time, with its counter and CRC) and integrates the plant
-(`loop.plant_steps`). This shell owns frames, supervision and the clock; none of the physics.
+Each HCU frame is read when it arrives (a wake of the `select`) and is checked there (CRC, alive
+counter) and filed with the plant step it arrived in; a status frame carries the status of its
+cycle, with its counter and CRC. Commands take effect at the next cycle start, status frames
+leave at their steps, and the plant integrates the same steps with the same actuators as a loop
+that woke every step would: `tests/test_stepping_equivalence.py` holds this shell to such a loop's
+frames and timeseries bit for bit. This shell owns frames, supervision and the clock; none of
+the physics.
 """
 
 from __future__ import annotations
 
+import bisect
 import gc
+import math
 import operator
 import sys
 import time
@@ -34,7 +45,8 @@ from isg_hil.bus.trace import TraceWriter
 from isg_hil.cycles import DriveCycle
 from isg_hil.driver.scripted import NO_SCRIPT
 from isg_hil.options import RunOptions
-from isg_hil.realtime import DeadlineClock
+from isg_hil.realtime import EventClock, SystemTimebase
+from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
 from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame
@@ -43,7 +55,7 @@ from isg_hil.signals import VehicleStatus
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (README, "The bus")
 
 
-STALL_RECORDED_S = 1e-3           # a plant step this late (wall time) or later is recorded as a bench stall
+STALL_RECORDED_S = 1e-3           # an event this late (wall time) or later is recorded as a bench stall
 
 
 @dataclass
@@ -51,11 +63,12 @@ class RealtimeOptions:
     time_scale: float = 1.0
     hcu_wait_s: float = 30.0          # wall seconds to wait for the HCU's first valid frames
     timeout_cycles: int = 3           # command supervision: cycles without a fresh frame
-    spin_s: float = 200e-6            # the clock spins this long before each deadline
+    spin_s: float = 0.0               # spin this long before each deadline (BENCHMARKS.md: not worth its CPU)
+    priority: bool = True             # ask for SCHED_FIFO (`try_realtime_priority`); a simulated run does not
 
 
 class StallLog:
-    """The bench's own overruns: runs of plant steps that started `STALL_RECORDED_S` or more late,
+    """The bench's own overruns: runs of events that came `STALL_RECORDED_S` or more late,
     as [first step's simulated time, last step's, worst lateness in wall ms]. A harness verdict over
     a window that holds a long one is not a verdict on the HCU (`testing/plugin.py`)."""
 
@@ -77,8 +90,10 @@ class StallLog:
 class PlantProcess:
     def __init__(self, bus: can.BusABC, bus_config: dict, contract: BusContract, cal: config.Calibration,
                  cycle: DriveCycle, opts: RunOptions, realtime: RealtimeOptions,
-                 trace: TraceWriter | None = None, stop: StopFlag | None = None, script: np.ndarray = NO_SCRIPT):
+                 trace: TraceWriter | None = None, stop: StopFlag | None = None, script: np.ndarray = NO_SCRIPT,
+                 timebase=None):
         sim.check_cycle_sampling(cycle, opts)
+        self.timebase = timebase if timebase is not None else SystemTimebase(bus)   # a test's may be simulated
         self.bus, self.bus_config, self.contract, self.cal = bus, bus_config, contract, cal
         self.cycle, self.opts, self.realtime = cycle, opts, realtime
         self.trace = trace
@@ -108,11 +123,16 @@ class PlantProcess:
         self.steps_per_cycle = steps
         self.status_offset = [i % steps for i in range(len(self.status_codecs))]
         self.counters = [0] * len(self.status_codecs)
+        self.ready: list[can.Message | None] = [None] * len(self.status_codecs)   # this cycle's status frames
+        # per cycle k, (offset, status messages due) in step order, repeating every `len(self.due)` cycles
+        self.due = [self._due_in(k) for k in range(math.lcm(*self.status_every))]
         self.book = MessageBook([c.name for c in contract.commands + contract.status])
         self.safe_state_s = 0.0
         self.in_safe_state = False
         self.cycles_done = 0
-        self.clock: DeadlineClock | None = None
+        self.clock: EventClock | None = None
+        self.cpu = CpuClock()                          # the plant process's own CPU seconds in the loop
+        self.model_s = 0.0                             # wall seconds inside the compiled model's calls
         self.hcu_pid: int | None = None
         self.t = 0.0                                   # simulated time of the current step
         self.watch = None                              # () -> reason the HCU cannot answer, or None
@@ -146,19 +166,36 @@ class PlantProcess:
                 book.unknown_frames += 1
                 continue
             book.on_received(codec.name, t)
-            book.on_latency(time.time() - msg.timestamp)
+            book.on_latency(self.timebase.wall() - msg.timestamp)
             payload = bytes(msg.data)
             supervisor = self.supervisor_by_id[msg.arbitration_id]
             if supervisor.frame(payload) and not codec.decode_plausible_into(payload, self.cmd_rx):
                 supervisor.implausible()
 
-    def send_status(self, k: int, j: int | None = None) -> None:
-        """Send the status messages due in cycle `k`; with `j`, only those whose offset is step `j`."""
-        for i, codec in enumerate(self.status_codecs):
-            if k % self.status_every[i] or (j is not None and self.status_offset[i] != j):
-                continue
-            msg = frame(codec.frame_id, codec.encode(self.status, self.counters[i]))
+    def _due_in(self, k: int) -> tuple[list[int], dict[int, list[int]]]:
+        """The event offsets (plant steps) of cycle `k`, ending with `steps_per_cycle`, and the status
+        messages due at each offset (indices into `status_codecs`, in send order)."""
+        by_offset: dict[int, list[int]] = {}
+        for i in range(len(self.status_codecs)):
+            if k % self.status_every[i] == 0:
+                by_offset.setdefault(self.status_offset[i], []).append(i)
+        return sorted({0, *by_offset}) + [self.steps_per_cycle], by_offset
+
+    def prepare_status(self, messages) -> None:
+        """Encode this cycle's frames of these status messages (indices into `status_codecs`) at once,
+        each with its next counter: they all carry the status of the cycle's start, whenever they leave."""
+        for i in messages:
+            self.ready[i] = frame(self.status_codecs[i].frame_id,
+                                  self.status_codecs[i].encode(self.status, self.counters[i]), 0.0)
             self.counters[i] += 1
+
+    def send_status(self, messages) -> None:
+        """Send the prepared frames of these status messages now, in this order."""
+        wall = self.timebase.wall()
+        for i in messages:
+            codec = self.status_codecs[i]
+            msg = self.ready[i]
+            msg.timestamp = wall
             if self.injector is not None:
                 msg = self.injector.outgoing(msg, self.t)
                 if msg is None:
@@ -188,13 +225,14 @@ class PlantProcess:
     # --- the run -------------------------------------------------------------------------------
     def wait_for_hcu(self) -> None:
         """Send status frames with the plant held until every HCU command message is valid."""
-        clock = DeadlineClock(self.opts.cycle_s / self.realtime.time_scale, self.realtime.spin_s)
+        tb = self.timebase
+        clock = EventClock(self.opts.cycle_s / self.realtime.time_scale, self.realtime.spin_s, timebase=tb)
         clock.start()
-        deadline = time.monotonic() + self.realtime.hcu_wait_s
+        deadline = tb.perf() + self.realtime.hcu_wait_s
         r = self.records
         k = 0
         while not self.stop:
-            clock.wait_next()
+            clock.wait_for(k, lambda _step: self.receive())
             self.receive()
             if self.on_cycle is not None:
                 self.on_cycle(self.t)
@@ -202,76 +240,109 @@ class PlantProcess:
                 return
             loop.report_status(r.params, r.state, r.status)
             self.status = as_dataclass(r.status[0], VehicleStatus)
-            self.send_status(k)
+            due = [i for i in range(len(self.status_codecs)) if k % self.status_every[i] == 0]
+            self.prepare_status(due)
+            self.send_status(due)
             if self.trace is not None:
                 self.trace.maybe_flush()
             k += 1
             reason = self.watch() if self.watch is not None else None
             if reason:
                 raise ShellError(reason)
-            if time.monotonic() > deadline:
+            if tb.perf() > deadline:
                 missing = [c.name for c, s in zip(self.commands, self.supervisors) if s.timed_out]
                 raise ShellError(f"no valid HCU frames on {self.bus.channel_info} after "
                                  f"{self.realtime.hcu_wait_s:g} s (missing: {', '.join(missing)}); is an HCU running?")
 
+    def _frame_arrived(self, step: int) -> None:
+        """A wake by the bus: read what came, filed with the plant step it arrived in."""
+        self.t = step * self.opts.dt
+        self.receive()
+
     def run(self) -> sim.RunResult:
-        opts, r = self.opts, self.records
+        opts, r, tb = self.opts, self.records, self.timebase
         steps = self.steps_per_cycle
         n = len(self.cycle.speed_m_s)
         speed, gears, clutch_open, gear_change = sim.cycle_arrays(self.cycle)
         log, rows = sim.log_arrays(n, opts)
         log.fill(0.0), rows.fill(0.0)     # touched now: no page faults in the loop, the run's memory fixed up front
-        self.clock = clock = DeadlineClock(opts.dt / self.realtime.time_scale, self.realtime.spin_s, capacity=max(1 << 16, int(4 * self.realtime.time_scale / opts.dt)))
-        clock.features = try_realtime_priority()
+        capacity = max(1 << 16, int(4 * self.realtime.time_scale / opts.dt))
+        self.clock = clock = EventClock(opts.dt / self.realtime.time_scale, self.realtime.spin_s, capacity, tb)
+        if self.realtime.priority:
+            clock.features = try_realtime_priority()
         if self.realtime.time_scale > SCALE_HELD_WITHOUT_FIFO and not sched_fifo_in_effect(clock.features):
             print(f"isg-hil: warning: time scale {self.realtime.time_scale:g} without SCHED_FIFO "
                   f"(in effect: {', '.join(clock.features)}): on two cores expect HCU timeouts "
                   f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
         self.wait_for_hcu()
         gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
-        started = time.perf_counter()
+        self.cpu.start()
+        started = tb.perf()
         clock.start()
-        self.started_wall = time.time()
+        self.started_wall = tb.wall()
         injector, wall_dt = self.injector, opts.dt / self.realtime.time_scale
         snapshot_every = max(1, int(round(0.2 * self.realtime.time_scale / opts.cycle_s)))
         s = r.state[0]
+        on_frame = self._frame_arrived
+        due, period = self.due, len(self.due)
+        read_every_event = not tb.wakes_for_frames     # else frames are read when they wake the loop
         for k in range(n):
+            if k > 0:                                  # the previous cycle's steps, actuators held
+                t_model = tb.perf()
+                loop.plant_steps(r.params, r.state, steps)
+                self.model_s += tb.perf() - t_model
             if self.stop:
                 break
-            for j in range(steps):
-                late = clock.wait_next()
-                self.t = (k * steps + j) * opts.dt
+            first, (offsets, messages) = k * steps, due[k % period]
+            j = 0
+            while j < steps:
+                late = clock.wait_for(first + j, on_frame)
+                self.t = (first + j) * opts.dt
                 if late >= STALL_RECORDED_S:
                     self.stalls.note(self.t, late)
-                self.receive()
                 if j == 0:
-                    if self.on_cycle is not None:
-                        self.on_cycle(self.t)
-                    self._enter_or_leave_safe_state(not self.supervise_commands())
-                    if self.in_safe_state:
-                        self.safe_state_s += opts.cycle_s
-                    if injector is not None:
-                        s["bms_fault_open"] = injector.contactor_open > 0
-                    r.commands[0] = self._command_values(self.cmd)
-                    loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
-                                          gear_change, self.script, sim.NO_BAND, sim.NO_BAND, log, rows)
-                    self.status = as_dataclass(r.status[0], VehicleStatus)
-                    self.cycles_done = k + 1
-                    if self.on_snapshot is not None and k % snapshot_every == 0:
-                        self.on_snapshot(self.snapshot(k))
-                    if self.trace is not None:
-                        self.trace.maybe_flush()
-                self.send_status(k, j)
+                    self.receive()                     # all that came before the cycle's start counts
+                    self._cycle_start(k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every)
+                    self.prepare_status([i for _, m in sorted(messages.items()) for i in m])
+                elif read_every_event:
+                    self.receive()
+                if j in messages:
+                    self.send_status(messages[j])
                 if injector is not None:
-                    for msg in injector.extra_frames(self.t, wall_dt, time.time()):
+                    for msg in injector.extra_frames(self.t, wall_dt, tb.wall()):
                         self._send(msg)
                     if injector.pause_due_s:
-                        time.sleep(injector.pause_due_s)
+                        tb.sleep(injector.pause_due_s)
                         injector.pause_due_s = 0.0
-                if k < n - 1:
-                    loop.plant_steps(r.params, r.state, 1)
-        self.ended_wall = time.time()                  # the loop's end; assembling the results follows
-        return sim.result_of(self.cycle, opts, s, log, rows, time.perf_counter() - started)
+                    if injector.acts_per_step():         # delayed frames or a flood: every step is an event
+                        j += 1
+                        continue
+                j = offsets[bisect.bisect_right(offsets, j)]
+        self.ended_wall = tb.wall()                    # the loop's end; assembling the results follows
+        self.cpu.stop()
+        return sim.result_of(self.cycle, opts, s, log, rows, tb.perf() - started)
+
+    def _cycle_start(self, k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every) -> None:
+        """Controller cycle k begins: supervise the commands, run the plant side with them."""
+        opts, r, injector = self.opts, self.records, self.injector
+        if self.on_cycle is not None:
+            self.on_cycle(self.t)
+        self._enter_or_leave_safe_state(not self.supervise_commands())
+        if self.in_safe_state:
+            self.safe_state_s += opts.cycle_s
+        if injector is not None:
+            s["bms_fault_open"] = injector.contactor_open > 0
+        r.commands[0] = self._command_values(self.cmd)
+        t_model = self.timebase.perf()
+        loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
+                              gear_change, self.script, sim.NO_BAND, sim.NO_BAND, log, rows)
+        self.model_s += self.timebase.perf() - t_model
+        self.status = as_dataclass(r.status[0], VehicleStatus)
+        self.cycles_done = k + 1
+        if self.on_snapshot is not None and k % snapshot_every == 0:
+            self.on_snapshot(self.snapshot(k))
+        if self.trace is not None:
+            self.trace.maybe_flush()
 
     def snapshot(self, k: int) -> dict:
         """Plain numbers for the live dashboard (cheap: called every 0.2 s of wall time)."""
@@ -336,4 +407,13 @@ class PlantProcess:
             "receive_latency_us": self.book.latency_summary(),
             "loop": stats,
             "bench_stalls": self.stalls.episodes, "bench_stalls_dropped": self.stalls.dropped,
+            "cpu_per_sim_s": self.cpu_figures(),
         }
+
+    def cpu_figures(self) -> dict:
+        """CPU seconds per simulated second of each watched process in the loop, and `model`: the
+        compiled model's own calls (wall time inside them), the floor of what the plant could cost."""
+        simulated = self.cycles_done * self.opts.cycle_s
+        figures = self.cpu.per_simulated_second(simulated)
+        figures["model"] = round(self.model_s / simulated, 5) if simulated > 0 else None
+        return figures

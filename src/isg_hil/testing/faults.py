@@ -122,7 +122,8 @@ class ActiveFault:
 
 
 class FaultInjector:
-    """Called by the plant bench for every frame it sends or receives, and once per plant step."""
+    """Called by the plant bench for every frame it sends or receives, and at each of its events
+    (every plant step while `acts_per_step`)."""
 
     def __init__(self, contract: BusContract, time_scale: float):
         self.contract = contract
@@ -134,6 +135,7 @@ class FaultInjector:
         self.flood_credit = 0.0
         self.flood_rng = random.Random(0)
         self.disconnected = 0
+        self.flooding = 0
         self.contactor_open = 0
         self.pause_due_s = 0.0                      # bench_pause: the bench sleeps this long at its next step
         self.switched_off: list[ActiveFault] = []   # faults that ended by themselves, to report
@@ -149,6 +151,8 @@ class FaultInjector:
             self.by_message.setdefault(frame_id, []).append(active)
         elif fault.kind == "disconnect":
             self.disconnected += 1
+        elif fault.kind == "flood":
+            self.flooding += 1
         elif fault.kind == "contactor_open":
             self.contactor_open += 1
         elif fault.kind == "bench_pause":
@@ -168,6 +172,8 @@ class FaultInjector:
                 del self.by_message[frame_id]
         elif kind == "disconnect":
             self.disconnected -= 1
+        elif kind == "flood":
+            self.flooding -= 1
         elif kind == "contactor_open":
             self.contactor_open -= 1
         return active
@@ -217,6 +223,11 @@ class FaultInjector:
     def incoming_allowed(self) -> bool:
         """False while the HCU is disconnected: its frames do not reach the bench."""
         return not self.disconnected
+
+    def acts_per_step(self) -> bool:
+        """Whether `extra_frames` has work at every plant step (frames delayed, a flood on), so that
+        the bench must wake for each step instead of only for its frames."""
+        return bool(self.delayed) or self.flooding > 0
 
     def extra_frames(self, t: float, wall_dt: float, now_wall: float) -> list[can.Message]:
         """Frames due this plant step: delayed frames whose time has come, and flood frames."""
