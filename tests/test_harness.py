@@ -16,10 +16,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
-# time scale of these nested harness runs (CI runs the harness itself at 3x; these at 5x end inconclusive
-# when their bench overruns, as six of them did on 2026-12-16);
+# time scale of these nested harness runs; a proof whose bench overran in every attempt is run again at
+# each lower scale of FALLBACK_SCALES, so that no proof silently does not count (`judged_run`);
 # ISG_HIL_NESTED_TIME_SCALE=1 runs them at real time (harness/README.md quotes such a run)
 SCALE = os.environ.get("ISG_HIL_NESTED_TIME_SCALE", "5")
+FALLBACK_SCALES = ("2", "1")
 
 CASES = {
     "ignore_soc_window": ("harness/test_soc.py::test_soc_stays_inside_its_window[soc_low]", "REQ-SOC-1", "SoC fell to"),
@@ -35,11 +36,30 @@ CASES = {
 }
 
 
+def unjudged(proc) -> bool:
+    """Whether a nested run's bench overran in every attempt of a test: it judged nothing."""
+    return "inconclusive: the bench overran by" in proc.stdout and "none clean" in proc.stdout
+
+
 def judged(proc):
-    """A nested run whose bench overran in every attempt judged nothing: inconclusive here too."""
-    if "inconclusive: the bench overran by" in proc.stdout and "none clean" in proc.stdout:
-        pytest.skip("inconclusive: the bench of the nested harness run overran in every attempt")
+    """A nested run that could not be judged fails the test that needed its verdict, with the reason."""
+    if unjudged(proc):
+        pytest.fail("the bench of the nested harness run overran in every attempt, also at the lowest time scale: "
+                    "the proof was not made")
     return proc
+
+
+def judged_run(tmp_path, selection, hcu_cmd, extra=()):
+    """`run_harness` at SCALE, and again at each lower scale of FALLBACK_SCALES while its bench overran in
+    every attempt (a loaded host); the first run that judged is returned, else the test fails."""
+    scales = [SCALE] + [s for s in FALLBACK_SCALES if float(s) < float(SCALE)]
+    for scale in scales:
+        where = tmp_path / f"at-{scale}x"
+        where.mkdir()
+        proc, junit, out = run_harness(where, selection, hcu_cmd, scale, extra)
+        if not unjudged(proc):
+            return proc, junit, out
+    judged(proc)
 
 
 def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=()):
@@ -57,8 +77,7 @@ def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=()):
 @pytest.mark.parametrize("fault", sorted(CASES))
 def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
     selection, requirement, words = CASES[fault]
-    proc, junit, out = run_harness(tmp_path, selection, f"{sys.executable} {FAULTY} --fault {fault}")
-    judged(proc)
+    proc, junit, out = judged_run(tmp_path, selection, f"{sys.executable} {FAULTY} --fault {fault}")
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert f"{requirement}:" in output and words in output, output[-3000:]
@@ -74,8 +93,7 @@ def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
 def test_our_hcu_passes_the_same_requirements(tmp_path):
     """The same selection passes against our HCU, so each failure above is the fault's."""
     selections = sorted({selection for selection, _, _ in CASES.values()})
-    proc, junit, out = run_harness(tmp_path, selections, None)
-    judged(proc)
+    proc, junit, out = judged_run(tmp_path, selections, None)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
 
@@ -181,8 +199,7 @@ def test_an_hcu_starved_of_its_core_is_an_error_not_a_failure(tmp_path):
     sees the wait in the HCU's run-queue figure: an error after three attempts ("HCU starved"),
     never a failure. The `stall` fault above (the HCU sleeps 50 ms by itself) still fails."""
     hcu = f"{sys.executable} {ROOT / 'tests' / 'hcus' / 'starved_hcu.py'}"
-    proc, junit, _ = run_harness(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu)
-    judged(proc)
+    proc, junit, _ = judged_run(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu)
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert "inconclusive: the HCU under test waited" in output and "none clean" in output, output[-3000:]
@@ -210,9 +227,9 @@ def without_isg_hil(script: Path) -> str:
 @pytest.fixture(scope="module")
 def plain_hcu_runs(tmp_path_factory):
     """Two nested harness runs at 1x against the plain HCU through the socketcand endpoint, one after
-    the other: the driver told the HCU's description, and told ours. Side by side they failed on a
-    slow day (2026-12-16: a 43-45 ms gap of the plain HCU's frames, at normal priority, that no
-    watcher saw), so they no longer share the two cores."""
+    the other: the driver told the HCU's description, and told ours. Side by side they once failed
+    (a 43-45 ms gap of the plain HCU's frames, at normal priority, that no watcher saw), so they no longer share the two cores. At 1x there is no lower scale to fall back to:
+    a run its bench could not judge fails the test that needs it (`judged`)."""
     done = {}
     for knowledge, selection in (("described", PLAIN_SELECTION), ("ours", PLAIN_SELECTION[2:])):
         where = tmp_path_factory.mktemp(f"plain-{knowledge}")

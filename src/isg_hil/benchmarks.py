@@ -10,6 +10,8 @@
 | socketcand_latency_us_p50/p99 | one frame every 0.5 ms, sender's time.time() to the socketcand client's recv | embedded_latency_us_p50/p99: the same to a native client |
 | hcu_roundtrip_us_p50/p99 | a status frame out -> our HCU's next command frame back, embedded bus, 1x | - (it includes the phase of the HCU's own 10 ms cycle; bus_latency_us_* is the one-way frame latency) |
 | codec_encode_us, codec_decode_us | per frame, all 14 messages; ours clamps, counts and computes the E2E CRC | cantools strict encode (no CRC) / plain decode |
+| bench_{1x,10x,1x_spin}_cpu_{plant,hcu,relay} | CPU s per simulated s of each process of `isg-hil run` (NEDC from 0 s, embedded bus), from their own CPU times | bench_*_cpu_model: the compiled model's own calls in the same run (the floor) |
+| bench_*_period_error_ms_p99 | the worst status message's p99 of abs(period - GenMsgCycleTime) as its frames left | - |
 """
 
 from __future__ import annotations
@@ -289,6 +291,35 @@ def bench_codec(repeats: int) -> dict:
     }
 
 
+def bench_bench(seconds_1x: float, seconds_10x: float) -> dict:
+    """`isg-hil run` at 1x, at 10x and at 1x with a 100 us spin before each deadline: CPU per
+    simulated second of plant, HCU and relay, the model's own share, and how the bench kept time."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    figures = {}
+    for name, scale, seconds, spin_us in (("1x", 1.0, seconds_1x, 0), ("10x", 10.0, seconds_10x, 0),
+                                          ("1x_spin", 1.0, seconds_1x, 100)):
+        with tempfile.TemporaryDirectory() as tmp:
+            command = [sys.executable, "-m", "isg_hil.cli", "run", "--no-ui", "--cycle", "nedc", "--to", repr(seconds),
+                       "--time-scale", repr(scale), "--out", tmp]
+            subprocess.run(command, env={**os.environ, "ISG_HIL_SPIN_US": str(spin_us)}, capture_output=True,
+                           text=True, check=True)
+            bus = json.loads((Path(tmp) / "summary.json").read_text())["bus"]
+        for who, value in bus["cpu_per_sim_s"].items():
+            figures[f"bench_{name}_cpu_{who}"] = value
+        loop = bus["loop"]
+        figures[f"bench_{name}_missed_pct"] = 100.0 * loop["deadline_misses"] / max(1, loop["events"])
+        figures[f"bench_{name}_timeouts"] = bus["timeouts"]
+        figures[f"bench_{name}_period_error_ms_p99"] = max(m["p99"] for m in bus["status_period_error_ms"].values())
+        figures[f"bench_{name}_wakes_per_sim_s"] = loop["events"] / seconds
+    figures["bench_note"] = (f"isg-hil run, NEDC 0-{seconds_1x:g} s at 1x and 0-{seconds_10x:g} s at 10x, our HCU, "
+                             "embedded bus")
+    return figures
+
+
 def run_all(quick: bool) -> dict:
     figures = {"machine": f"{platform.node()} {platform.machine()} {platform.python_version()}",
                "quick": quick, "date": time.strftime("%Y-%m-%d %H:%M")}
@@ -301,6 +332,7 @@ def run_all(quick: bool) -> dict:
     figures.update(bench_roundtrip(5.0 if quick else 30.0))
     figures.update(bench_offline(1 if quick else 3))
     figures.update(bench_sweep(1000, 195.0 if quick else None))
+    figures.update(bench_bench(20.0 if quick else 120.0, 100.0 if quick else 400.0))
     return figures
 
 
@@ -319,7 +351,22 @@ ROWS = [
     ("HCU frame latency on the bus p99", "bus_latency_us_p99", None, "us"),
     ("encode per frame", "codec_encode_us", "codec_baseline_strict_encode_us", "us"),
     ("decode per frame", "codec_decode_us", "codec_baseline_decode_us", "us"),
+    ("bench at 1x: plant CPU s per simulated s", "bench_1x_cpu_plant", "bench_1x_cpu_model", ""),
+    ("bench at 1x: HCU CPU s per simulated s", "bench_1x_cpu_hcu", "bench_1x_cpu_model", ""),
+    ("bench at 1x: relay CPU s per simulated s", "bench_1x_cpu_relay", "bench_1x_cpu_model", ""),
+    ("bench at 10x: plant CPU s per simulated s", "bench_10x_cpu_plant", "bench_10x_cpu_model", ""),
+    ("bench at 10x: HCU CPU s per simulated s", "bench_10x_cpu_hcu", "bench_10x_cpu_model", ""),
+    ("bench at 10x: relay CPU s per simulated s", "bench_10x_cpu_relay", "bench_10x_cpu_model", ""),
+    ("bench at 1x, 100 us spin: plant CPU s per simulated s", "bench_1x_spin_cpu_plant", "bench_1x_cpu_plant", ""),
+    ("status period error p99 at 1x", "bench_1x_period_error_ms_p99", None, "ms"),
+    ("status period error p99 at 1x, 100 us spin", "bench_1x_spin_period_error_ms_p99", "bench_1x_period_error_ms_p99", "ms"),
+    ("status period error p99 at 10x", "bench_10x_period_error_ms_p99", None, "ms"),
+    ("plant wakes late by a step or more at 10x", "bench_10x_missed_pct", None, "%"),
 ]
+
+
+def _shown(value: float) -> str:
+    return f"{value:,.1f}" if abs(value) >= 10 else f"{value:.3g}"
 
 
 def print_table(figures: dict) -> None:
@@ -332,7 +379,7 @@ def print_table(figures: dict) -> None:
     for name, key, base, unit in ROWS:
         ours = figures[key]
         b = figures.get(base) if base else None
-        table.add_row(name, f"{ours:,.1f} {unit}", "-" if b is None else f"{b:,.1f} {unit}",
+        table.add_row(name, f"{_shown(ours)} {unit}", "-" if b is None else f"{_shown(b)} {unit}",
                       "-" if not b else f"{ours / b:.2f}")
     Console().print(table)
     print(f"0.5 ms step: lateness p99 {figures['rt_500us_jitter_us_p99']:.1f} us (time.sleep: "
@@ -340,7 +387,7 @@ def print_table(figures: dict) -> None:
           f"of {figures['rt_500us_steps']} steps")
     print(f"deadline misses: {figures['rt_deadline_misses']} of {figures['rt_steps']} steps; "
           f"in effect: {', '.join(figures['rt_features'])}; sweep N = {figures['sweep_n']}")
-    print(f"note: {figures['offline_note']}; {figures['sweep_note']}")
+    print(f"note: {figures['offline_note']}; {figures['sweep_note']}; {figures['bench_note']}")
 
 
 def main(args) -> int:

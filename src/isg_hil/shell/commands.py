@@ -105,6 +105,18 @@ def _write_mf4(plant: PlantProcess, out: Path, result: sim.RunResult) -> None:
     _say(None, f"{trace} and {out / 'timeseries.mf4'} ({channels} channels)")
 
 
+def _spin_s() -> float:
+    """ISG_HIL_SPIN_US: spin this long before each deadline (0 by default; `isg-hil benchmark` measures it)."""
+    text = os.environ.get("ISG_HIL_SPIN_US", "0")
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0 <= value <= 1000:
+        raise ShellError(f"ISG_HIL_SPIN_US={text!r}: must be a number of microseconds in [0, 1000]")
+    return value * 1e-6
+
+
 def _plant_session(args, stack: ExitStack, port: int):
     """Check every input, then bring up the bus and the trace; all are closed by `stack`."""
     contract = BusContract(args.dbc)
@@ -120,7 +132,8 @@ def _plant_session(args, stack: ExitStack, port: int):
     trace = TraceWriter(args.trace or out / "trace.log", channel=str(handle.config["channel"]) if is_socketcan else "can0")
     stack.callback(trace.close)
     plant = PlantProcess(bus, handle.config, contract, cal, cycle, opts,
-                         RealtimeOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait), trace, stop)
+                         RealtimeOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait,
+                                         spin_s=_spin_s()), trace, stop)
     if not args.no_ui and sys.stdout.isatty():
         from isg_hil.shell.dashboard import Dashboard
 

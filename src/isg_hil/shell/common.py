@@ -66,6 +66,8 @@ class MessageBook:
         self.recent: dict[str, deque] = {n: deque(maxlen=self.RECENT) for n in names}
         self.unknown_frames = 0
         self.latency = StreamQuantiles()     # wall time from the sender's timestamp to our receive
+        self.last_wall: dict[str, float | None] = dict.fromkeys(names)
+        self.period_error_us: dict[str, Counter] = {n: Counter() for n in names}
 
     def on_latency(self, seconds: float) -> None:
         self.latency.add(max(seconds, 0.0))
@@ -86,6 +88,23 @@ class MessageBook:
     def on_sent(self, name: str, t: float) -> None:
         self.sent[name] += 1
         self._seen(name, t)
+
+    def on_sent_wall(self, name: str, wall: float, cycle_s: float, time_scale: float) -> None:
+        """The wall time a frame left: its period against the DBC cycle time, in simulated time."""
+        last = self.last_wall[name]
+        if last is not None:
+            self.period_error_us[name][round(abs((wall - last) * time_scale - cycle_s) * 1e6)] += 1
+        self.last_wall[name] = wall
+
+    def period_errors(self) -> dict:
+        """Per message sent: p50, p99 and max of |period - cycle time| as the frames left (wall time
+        times the time scale), in ms; None for a message without two frames."""
+        out = {}
+        for name, counts in self.period_error_us.items():
+            if counts:
+                p50, p99 = _percentiles_ms(counts, (0.5, 0.99))
+                out[name] = {"p50": round(p50, 3), "p99": round(p99, 3), "max": round(max(counts) / 1e3, 3)}
+        return out
 
     def on_received(self, name: str, t: float) -> None:
         self.received[name] += 1

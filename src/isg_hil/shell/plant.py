@@ -202,6 +202,7 @@ class PlantProcess:
                     continue
             self._send(msg)
             self.book.on_sent(codec.name, self.t)
+            self.book.on_sent_wall(codec.name, wall, codec.cycle_s, self.realtime.time_scale)
 
     def _send(self, msg: can.Message) -> None:
         try:
@@ -275,6 +276,7 @@ class PlantProcess:
                   f"(in effect: {', '.join(clock.features)}): on two cores expect HCU timeouts "
                   f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
         self.wait_for_hcu()
+        self.book.last_wall = dict.fromkeys(self.book.last_wall)   # periods count from the run's start
         gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
         self.cpu.start()
         started = tb.perf()
@@ -408,6 +410,7 @@ class PlantProcess:
             "loop": stats,
             "bench_stalls": self.stalls.episodes, "bench_stalls_dropped": self.stalls.dropped,
             "cpu_per_sim_s": self.cpu_figures(),
+            "status_period_error_ms": self.book.period_errors(),
         }
 
     def cpu_figures(self) -> dict:
