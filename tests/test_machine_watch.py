@@ -129,13 +129,13 @@ def test_a_run_whose_plant_did_not_keep_the_time_scale_says_so():
     from isg_hil.realtime.loop import kept_time
     from isg_hil.rundir import _bus_rows
 
-    held = {"steps": 1_180_010, "deadline_misses": 12_487, "jitter_us_max": 5_700.0}
-    lost = {"steps": 1_180_010, "deadline_misses": 1_066_613, "jitter_us_max": 1_020_245.0}
+    held = {"steps": 1_180_010, "events": 1_014_810, "deadline_misses": 12_487, "jitter_us_max": 5_700.0}
+    lost = {"steps": 1_180_010, "events": 1_014_810, "deadline_misses": 1_066_613 - 165_200, "jitter_us_max": 1_020_245.0}
     assert kept_time(held) and not kept_time(lost)
     bus = {"time_scale": 10.0, "interface": "embedded", "timeouts": 24, "safe_state_s": 2.53, "e2e_errors": 0,
            "safe_state_events": [[45.61, 45.66]], "bench_stalls": [[5.8, 361.5, 1020.2]], "loop": lost}
     rows = dict(_bus_rows(bus))
-    assert rows["plant loop deadline misses"] == "1066613 of 1180010 steps (90.4 %), worst 1020.2 ms late"
+    assert rows["plant loop deadline misses"] == "901413 of 1014810 wakes (88.8 %), worst 1020.2 ms late"
     assert rows["bench kept the time scale"].startswith("NO: not a real-time result")
     assert dict(_bus_rows({**bus, "loop": held}))["bench kept the time scale"] == "yes"
 

@@ -320,19 +320,31 @@ def bench_bench(seconds_1x: float, seconds_10x: float) -> dict:
     return figures
 
 
-def run_all(quick: bool) -> dict:
+GROUPS = ("codec", "bus", "socketcand", "realtime", "roundtrip", "offline", "sweep", "bench")
+
+
+def run_all(quick: bool, only: str | None = None) -> dict:
     figures = {"machine": f"{platform.node()} {platform.machine()} {platform.python_version()}",
                "quick": quick, "date": time.strftime("%Y-%m-%d %H:%M")}
-    figures.update(bench_codec(200 if quick else 2000))
-    figures.update(bench_bus(20_000 if quick else 100_000))
-    figures.update(bench_socketcand(20_000 if quick else 100_000, 1000 if quick else 5000))
-    figures.update(bench_realtime(5.0 if quick else 60.0))
-    half = bench_realtime(2.0 if quick else 60.0, 0.0005)
-    figures.update({f"rt_500us_{k[3:]}": v for k, v in half.items() if k.startswith("rt_") and k != "rt_features"})
-    figures.update(bench_roundtrip(5.0 if quick else 30.0))
-    figures.update(bench_offline(1 if quick else 3))
-    figures.update(bench_sweep(1000, 195.0 if quick else None))
-    figures.update(bench_bench(20.0 if quick else 120.0, 100.0 if quick else 400.0))
+    wanted = set(GROUPS) if only is None else {only}
+    if "codec" in wanted:
+        figures.update(bench_codec(200 if quick else 2000))
+    if "bus" in wanted:
+        figures.update(bench_bus(20_000 if quick else 100_000))
+    if "socketcand" in wanted:
+        figures.update(bench_socketcand(20_000 if quick else 100_000, 1000 if quick else 5000))
+    if "realtime" in wanted:
+        figures.update(bench_realtime(5.0 if quick else 60.0))
+        half = bench_realtime(2.0 if quick else 60.0, 0.0005)
+        figures.update({f"rt_500us_{k[3:]}": v for k, v in half.items() if k.startswith("rt_") and k != "rt_features"})
+    if "roundtrip" in wanted:
+        figures.update(bench_roundtrip(5.0 if quick else 30.0))
+    if "offline" in wanted:
+        figures.update(bench_offline(1 if quick else 3))
+    if "sweep" in wanted:
+        figures.update(bench_sweep(1000, 195.0 if quick else None))
+    if "bench" in wanted:
+        figures.update(bench_bench(10.0 if quick else 120.0, 30.0 if quick else 400.0))
     return figures
 
 
@@ -377,11 +389,16 @@ def print_table(figures: dict) -> None:
     for col in ("figure", "ours", "baseline", "ours / baseline"):
         table.add_column(col, justify="left" if col == "figure" else "right")
     for name, key, base, unit in ROWS:
+        if key not in figures:
+            continue
         ours = figures[key]
         b = figures.get(base) if base else None
         table.add_row(name, f"{_shown(ours)} {unit}", "-" if b is None else f"{_shown(b)} {unit}",
                       "-" if not b else f"{ours / b:.2f}")
     Console().print(table)
+    if "rt_500us_steps" not in figures or "sweep_n" not in figures:
+        print("note: " + "; ".join(figures[k] for k in ("offline_note", "sweep_note", "bench_note") if k in figures))
+        return
     print(f"0.5 ms step: lateness p99 {figures['rt_500us_jitter_us_p99']:.1f} us (time.sleep: "
           f"{figures['rt_500us_naive_jitter_us_p99']:.1f} us), {figures['rt_500us_deadline_misses']} misses "
           f"of {figures['rt_500us_steps']} steps")
@@ -391,7 +408,7 @@ def print_table(figures: dict) -> None:
 
 
 def main(args) -> int:
-    figures = run_all(args.quick)
+    figures = run_all(args.quick, getattr(args, "only", None))
     print_table(figures)
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from isg_hil import config, jit, sim
+from isg_hil.benchmarks import GROUPS as BENCHMARK_GROUPS
 from isg_hil.bus.codec import ContractError
 from isg_hil.bus.embedded import EmbeddedBusError
 from isg_hil.bus.selection import BusSelectionError
@@ -232,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("benchmark", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
+    p.add_argument("--only", choices=BENCHMARK_GROUPS,
+                   default=None, help="run one group of figures (bench: the bus bench's CPU per simulated second)")
     parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "compile": cmd_compile, "sweep": cmd_sweep,
                                   "study": cmd_study_lookahead, "optimal": cmd_optimal,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})

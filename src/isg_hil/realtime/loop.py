@@ -114,6 +114,35 @@ def kept_time(loop: dict) -> bool:
     return missed_pct(loop) <= HELD_MAX_MISSED_PCT
 
 
+class HeldCollector:
+    """Python's cyclic garbage collector kept off a loop's deadlines. Inside `with`, the set-up's
+    objects are frozen out of every collection and automatic collections are off: the loop calls
+    `between_cycles()` where it has time, which collects the youngest generation when Python itself
+    would (its allocation threshold), but never an older one. An automatic collection escalates to
+    the older generations now and then, at a fixed count of allocations, and a full one scans every
+    live object: a stall of milliseconds at the same simulated instant of every run. Objects that
+    survive a young collection are live ones; the loops make no reference cycles per cycle (the
+    watcher's memory figures would show them as growth)."""
+
+    def __enter__(self) -> "HeldCollector":
+        import gc
+
+        self._gc = gc
+        gc.freeze()
+        self.was_enabled = gc.isenabled()
+        gc.disable()
+        self.threshold = gc.get_threshold()[0]
+        return self
+
+    def between_cycles(self) -> None:
+        if self._gc.get_count()[0] >= self.threshold:
+            self._gc.collect(0)
+
+    def __exit__(self, *exc) -> None:
+        if self.was_enabled:
+            self._gc.enable()
+
+
 class SystemTimebase:
     """The machine's clocks; `wait` sleeps in `select` on the bus's socket where it has one."""
 

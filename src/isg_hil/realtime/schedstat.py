@@ -49,22 +49,6 @@ def available(proc: Path = PROC) -> bool:
     return (proc / "self" / "schedstat").is_file()
 
 
-def run_queue_wait_ns(pid: int, proc: Path = PROC) -> dict[int, int]:
-    """The run-queue wait of each thread of `pid` so far, by thread id (empty once it is gone)."""
-    waits = {}
-    try:
-        tids = os.listdir(proc / str(pid) / "task")
-    except OSError:
-        return waits
-    for tid in tids:
-        try:
-            fields = (proc / str(pid) / "task" / tid / "schedstat").read_text().split()
-            waits[int(tid)] = int(fields[1])
-        except (OSError, IndexError, ValueError):
-            pass
-    return waits
-
-
 def descendants(pid: int, proc: Path = PROC) -> set[int]:
     """`pid` and every process below it."""
     parent_of = {}
@@ -88,7 +72,7 @@ class RunQueueWatch:
     """Samples a process tree's run-queue wait in a thread; `episodes` as (wall_from, wall_to, wait_ms),
     wall times on `time.time()`'s scale."""
 
-    def __init__(self, pid: int, period_s: float = SAMPLE_PERIOD_S, min_wait_ms: float = 1.0, rescan_s: float = 1.0,
+    def __init__(self, pid: int, period_s: float = SAMPLE_PERIOD_S, min_wait_ms: float = 1.0, rescan_s: float = 2.0,
                  proc: Path = PROC, capacity: int = 10_000):
         self.pid, self.period_s, self.min_wait_ms, self.rescan_s = pid, period_s, min_wait_ms, rescan_s
         self.proc, self.capacity = proc, capacity
@@ -108,33 +92,65 @@ class RunQueueWatch:
         if self._thread.is_alive():
             self._thread.join(1.0)
 
-    def _sample(self, pids: set[int]) -> dict[tuple[int, int], int]:
-        return {(pid, tid): wait for pid in pids for tid, wait in run_queue_wait_ns(pid, self.proc).items()}
+    def _open(self, pids: set[int]) -> dict[tuple[int, int], int]:
+        """An open descriptor on the schedstat file of every thread of `pids` (read with pread per
+        sample: one syscall per thread instead of a directory listing and an open, read, close)."""
+        fds = {}
+        for pid in pids:
+            try:
+                tids = os.listdir(self.proc / str(pid) / "task")
+            except OSError:
+                continue
+            for tid in tids:
+                try:
+                    fds[(pid, int(tid))] = os.open(self.proc / str(pid) / "task" / tid / "schedstat", os.O_RDONLY)
+                except (OSError, ValueError):
+                    pass
+        return fds
+
+    @staticmethod
+    def _close(fds: dict) -> None:
+        for fd in fds.values():
+            os.close(fd)
+
+    @staticmethod
+    def _read(fds: dict) -> dict[tuple[int, int], int]:
+        waits = {}
+        for key, fd in fds.items():
+            try:
+                waits[key] = int(os.pread(fd, 96, 0).split()[1])
+            except (OSError, IndexError, ValueError):
+                pass                                       # the thread has ended
+        return waits
 
     def _run(self) -> None:
-        pids = descendants(self.pid, self.proc)
+        fds = self._open(descendants(self.pid, self.proc))
         next_scan = time.monotonic() + self.rescan_s
-        last = self._sample(pids)
+        last = self._read(fds)
         episode = None                                     # [wall_from, wall_to, wait_ms]
-        while not self._stop.wait(self.period_s):
-            if time.monotonic() >= next_scan:
-                pids = descendants(self.pid, self.proc)
-                next_scan = time.monotonic() + self.rescan_s
-            now = self._sample(pids)
-            wall = time.time()
-            self.samples += 1
-            worst_ms = max((wait - last[key] for key, wait in now.items() if key in last), default=0) / 1e6
-            last = now
-            if worst_ms >= self.min_wait_ms:
-                if episode is None:
-                    episode = [wall - self.period_s, wall, 0.0]
-                episode[1] = wall
-                episode[2] += worst_ms
-            elif episode is not None:
-                self._keep(episode)
-                episode = None
-            if not now:                                   # the process tree has ended
-                break
+        try:
+            while not self._stop.wait(self.period_s):
+                if time.monotonic() >= next_scan:
+                    self._close(fds)
+                    fds = self._open(descendants(self.pid, self.proc))
+                    next_scan = time.monotonic() + self.rescan_s
+                now = self._read(fds)
+                wall = time.time()
+                self.samples += 1
+                worst_ms = max((wait - last[key] for key, wait in now.items() if key in last), default=0) / 1e6
+                last = now
+                if worst_ms >= self.min_wait_ms:
+                    if episode is None:
+                        episode = [wall - self.period_s, wall, 0.0]
+                    episode[1] = wall
+                    episode[2] += worst_ms
+                elif episode is not None:
+                    self._keep(episode)
+                    episode = None
+                if not now:                                   # the process tree has ended
+                    break
+        finally:
+            self._close(fds)
         if episode is not None:
             self._keep(episode)
 

@@ -17,14 +17,12 @@ their last valid value, and the plant-side ECUs supervise the HCU in turn.
 
 from __future__ import annotations
 
-import gc
-
 import can
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.realtime import EventClock
-from isg_hil.realtime.loop import try_realtime_priority
+from isg_hil.realtime.loop import HeldCollector, try_realtime_priority
 from isg_hil.shell.common import ShellError, StopFlag, frame
 from isg_hil.signals import IsgMode
 from isg_hil.sim import Hcu
@@ -97,15 +95,16 @@ class HcuNode:
 
     def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
         """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""
-        gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
         clock = EventClock((period_s or self.cycle_s) / self.time_scale)    # sleeps: frames wait in the socket
         clock.features = try_realtime_priority()
-        clock.start()
-        n = 0
-        while not self.stop and (max_cycles is None or n < max_cycles):
-            clock.wait_for(n)
-            self.step()
-            n += 1
+        with HeldCollector() as collector:
+            clock.start()
+            n = 0
+            while not self.stop and (max_cycles is None or n < max_cycles):
+                clock.wait_for(n)
+                self.step()
+                collector.between_cycles()
+                n += 1
 
     def report(self) -> str:
         e2e = sum(s.e2e_errors for s in self.supervisors.values())

@@ -28,7 +28,6 @@ the physics.
 from __future__ import annotations
 
 import bisect
-import gc
 import math
 import operator
 import sys
@@ -47,7 +46,7 @@ from isg_hil.driver.scripted import NO_SCRIPT
 from isg_hil.options import RunOptions
 from isg_hil.realtime import EventClock, SystemTimebase
 from isg_hil.realtime.cpu import CpuClock
-from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
+from isg_hil.realtime.loop import HeldCollector, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
 from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame
 from isg_hil.signals import VehicleStatus
@@ -261,12 +260,10 @@ class PlantProcess:
         self.receive()
 
     def run(self) -> sim.RunResult:
-        opts, r, tb = self.opts, self.records, self.timebase
-        steps = self.steps_per_cycle
-        n = len(self.cycle.speed_m_s)
-        speed, gears, clutch_open, gear_change = sim.cycle_arrays(self.cycle)
-        log, rows = sim.log_arrays(n, opts)
-        log.fill(0.0), rows.fill(0.0)     # touched now: no page faults in the loop, the run's memory fixed up front
+        opts, tb = self.opts, self.timebase
+        self.log, self.rows = sim.log_arrays(len(self.cycle.speed_m_s), opts)
+        # touched now: no page faults in the loop, the run's memory fixed up front
+        self.log.fill(0.0), self.rows.fill(0.0)
         capacity = max(1 << 16, int(4 * self.realtime.time_scale / opts.dt))
         self.clock = clock = EventClock(opts.dt / self.realtime.time_scale, self.realtime.spin_s, capacity, tb)
         if self.realtime.priority:
@@ -277,7 +274,15 @@ class PlantProcess:
                   f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
         self.wait_for_hcu()
         self.book.last_wall = dict.fromkeys(self.book.last_wall)   # periods count from the run's start
-        gc.freeze()           # a full collection must not scan the set-up's objects inside the loop
+        with HeldCollector() as collector:
+            return self._loop(collector)
+
+    def _loop(self, collector: HeldCollector) -> sim.RunResult:
+        opts, r, tb, clock = self.opts, self.records, self.timebase, self.clock
+        steps = self.steps_per_cycle
+        n = len(self.cycle.speed_m_s)
+        speed, gears, clutch_open, gear_change = sim.cycle_arrays(self.cycle)
+        log, rows = self.log, self.rows
         self.cpu.start()
         started = tb.perf()
         clock.start()
@@ -306,6 +311,7 @@ class PlantProcess:
                     self.receive()                     # all that came before the cycle's start counts
                     self._cycle_start(k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every)
                     self.prepare_status([i for _, m in sorted(messages.items()) for i in m])
+                    collector.between_cycles()
                 elif read_every_event:
                     self.receive()
                 if j in messages:
