@@ -89,7 +89,7 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     print_summary(out, summary)
     if bus.get("loop") and not kept_time(bus["loop"]):
         _warn(f"the plant did not keep {args.time_scale:g}x on this machine: {missed_pct(bus['loop']):.0f} % of its "
-              f"steps started a step or more late (worst {bus['loop']['jitter_us_max'] / 1e3:.0f} ms); its timeouts "
+              f"wakes came a plant step or more late (worst {bus['loop']['jitter_us_max'] / 1e3:.0f} ms); its timeouts "
               "are the bench's, not the HCU's: run at a lower --time-scale")
 
 
