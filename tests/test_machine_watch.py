@@ -170,3 +170,20 @@ def test_a_probe_that_costs_its_cpu_too_much_gives_up_rather_than_starve_the_ben
     monkeypatch.setattr(freeze, "MAX_CPU_SHARE", 0.0)          # any cost is too much: as in a slow guest
     until = time.monotonic() + 3.0
     assert freeze.probe(0, 5.0, lambda: time.monotonic() > until) is None   # gave up, returned no episodes
+
+
+def test_the_host_s_steal_is_the_share_of_all_cpu_time_it_took(tmp_path, monkeypatch):
+    from isg_hil.realtime import cpu
+
+    stat = tmp_path / "stat"
+    monkeypatch.setattr(cpu, "PROC_STAT", stat)
+    stat.write_text("cpu  100 0 50 800 10 0 5 35 0 0\ncpu0 1 2 3\n")
+    clock = cpu.CpuClock()
+    clock.start()
+    stat.write_text("cpu  200 0 100 1495 10 0 10 185 0 0\ncpu0 1 2 3\n")     # 1000 ticks more, 150 stolen
+    clock.stop()
+    assert clock.steal_pct == 15.0 and clock.used["plant"] >= 0.0
+    stat.write_text("no such line\n")
+    clock.start()
+    clock.stop()
+    assert clock.steal_pct is None                                           # said as unknown, not as 0

@@ -80,6 +80,8 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
         shown = [f"{name} {value:.3f}" for name, value in cpu.items() if value is not None and name != "model"]
         floor = f" (the compiled model itself {cpu['model']:.4f})" if cpu.get("model") is not None else ""
         rows.append(("CPU s per simulated s", ", ".join(shown) + floor))
+    if bus.get("host_steal_pct") is not None:
+        rows.append(("CPU taken by the host (steal)", f"{bus['host_steal_pct']:.1f} % of the machine's CPU time"))
     for name, m in bus.get("memory", {}).get("processes", {}).items():
         growth = f", {m['growth_pct']:+.1f} % after the first cycle" if "growth_pct" in m else ""
         rows.append((f"memory: {name}", f"{m['max_MB']:.0f} MB max{growth}"))

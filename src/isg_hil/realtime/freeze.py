@@ -2,9 +2,9 @@
 
 On a shared virtual machine the host may take a virtual CPU away for milliseconds, and the kernel
 itself may keep a CPU in a long section with preemption off. Every task on that CPU stops, but
-none of them waits on a run queue (nothing of the guest ran instead), and steal time is not
-reported where the hypervisor does not export it (this project's CI machines: /proc/stat's steal
-column stays at 0). A gap in an HCU's frames that its run-queue wait (`realtime.schedstat`) does
+none of them waits on a run queue (nothing of the guest ran instead). Steal time says how much
+the host took in all (`realtime.cpu`, `bus.host_steal_pct`), where the hypervisor reports it (this
+project's machines have shown 0 for hours and then a sixth of the CPUs' time), but not when. A gap in an HCU's frames that its run-queue wait (`realtime.schedstat`) does
 not explain may be such a freeze.
 
 A probe pinned to each CPU at the highest real-time priority (SCHED_FIFO 99, above the bench's 10)

@@ -416,6 +416,7 @@ class PlantProcess:
             "loop": stats,
             "bench_stalls": self.stalls.episodes, "bench_stalls_dropped": self.stalls.dropped,
             "cpu_per_sim_s": self.cpu_figures(),
+            "host_steal_pct": self.cpu.steal_pct,
             "status_period_error_ms": self.book.period_errors(),
         }
 
