@@ -145,7 +145,7 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     errors = [e.get("message", "") for e in frozen.iter("error")]
     assert errors and "the bench overran by" in errors[0], errors
     properties = {p.get("name"): p.get("value") for p in frozen.iter("property")}
-    assert properties.get("attempts") == "3" and "overran" in properties.get("bench_overruns", ""), properties
+    assert properties.get("attempts") == "5" and "overran" in properties.get("bench_overruns", ""), properties
     passed = cases["test_command_periods_while_the_bench_freezes"]
     assert not list(passed.iter("failure")) and not list(passed.iter("error")), output[-3000:]
     properties = {p.get("name"): p.get("value") for p in passed.iter("property")}
