@@ -196,7 +196,7 @@ def test_an_hcu_already_on_the_bus_is_judged_with_hcu_external(tmp_path):
 def test_an_hcu_starved_of_its_core_is_an_error_not_a_failure(tmp_path):
     """Our (correct) HCU shares CPU 0 with a real-time hog that spins 60 ms of every 500 ms: its
     command frames stop while it waits runnable, REQ-COM-1 is broken on the bus, and the harness
-    sees the wait in the HCU's run-queue figure: an error after three attempts ("HCU starved"),
+    sees the wait in the HCU's run-queue figure: an error after every attempt ("HCU starved"),
     never a failure. The `stall` fault above (the HCU sleeps 50 ms by itself) still fails."""
     hcu = f"{sys.executable} {ROOT / 'tests' / 'hcus' / 'starved_hcu.py'}"
     proc, junit, _ = judged_run(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu)
