@@ -171,14 +171,16 @@ class PlantProcess:
             if supervisor.frame(payload) and not codec.decode_plausible_into(payload, self.cmd_rx):
                 supervisor.implausible()
 
-    def _due_in(self, k: int) -> tuple[list[int], dict[int, list[int]]]:
-        """The event offsets (plant steps) of cycle `k`, ending with `steps_per_cycle`, and the status
-        messages due at each offset (indices into `status_codecs`, in send order)."""
+    def _due_in(self, k: int) -> tuple[list[int], dict[int, list[int]], list[int]]:
+        """The event offsets (plant steps) of cycle `k`, ending with `steps_per_cycle`, the status
+        messages due at each offset (indices into `status_codecs`, in send order), and all of them
+        in send order (what the cycle's start encodes)."""
         by_offset: dict[int, list[int]] = {}
         for i in range(len(self.status_codecs)):
             if k % self.status_every[i] == 0:
                 by_offset.setdefault(self.status_offset[i], []).append(i)
-        return sorted({0, *by_offset}) + [self.steps_per_cycle], by_offset
+        in_order = [i for _, due in sorted(by_offset.items()) for i in due]
+        return sorted({0, *by_offset}) + [self.steps_per_cycle], by_offset, in_order
 
     def prepare_status(self, messages) -> None:
         """Encode this cycle's frames of these status messages (indices into `status_codecs`) at once,
@@ -300,7 +302,7 @@ class PlantProcess:
                 self.model_s += tb.perf() - t_model
             if self.stop:
                 break
-            first, (offsets, messages) = k * steps, due[k % period]
+            first, (offsets, messages, in_order) = k * steps, due[k % period]
             j = 0
             while j < steps:
                 late = clock.wait_for(first + j, on_frame)
@@ -310,7 +312,7 @@ class PlantProcess:
                 if j == 0:
                     self.receive()                     # all that came before the cycle's start counts
                     self._cycle_start(k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every)
-                    self.prepare_status([i for _, m in sorted(messages.items()) for i in m])
+                    self.prepare_status(in_order)
                     collector.between_cycles()
                 elif read_every_event:
                     self.receive()
