@@ -179,7 +179,7 @@ def plant_inputs():
 def fault_control(plant, injector):
     """The injector's schedule, applied at the plant's controller-cycle boundaries (as the harness's
     bench control applies it)."""
-    from isg_hil.testing.faults import Fault
+    from isg_hil.shell.faults import Fault
 
     pending = list(enumerate(FAULTS))
     on: dict[int, float | None] = {}
@@ -202,7 +202,7 @@ def fault_control(plant, injector):
 def build_plant(world: World, **realtime):
     """The plant process in `world`, with the reference's fault schedule."""
     from isg_hil.shell.plant import PlantProcess, RealtimeOptions
-    from isg_hil.testing.faults import FaultInjector
+    from isg_hil.shell.faults import FaultInjector
 
     cal, opts, cycle, contract = plant_inputs()
     plant = PlantProcess(PlantSideBus(world), {"interface": "sim", "channel": "sim"}, contract, cal, cycle, opts,

@@ -30,12 +30,23 @@ def test_every_message_has_cycle_time_send_type_and_start_values():
         db = BusContract().db
     # signals without their own GenSigStartValue start at the attribute's default, 0
     assert db.dbc.attribute_definitions["GenSigStartValue"].default_value == 0
+    diagnostic = set(CONTRACT.diagnostic_names.values())
+    assert diagnostic == {"HCU_DiagRequest", "HCU_DiagResponse", "OBD_DiagFunctionalRequest"}
     for m in db.messages:
+        if m.name in diagnostic:              # ISO-TP frames: sent on request, no signals, no E2E
+            assert not m.cycle_time and m.send_type == "Spontaneous" and not m.signals, m.name
+            continue
         assert m.cycle_time and m.send_type == "Cyclic", m.name
         assert m.dbc.attributes["E2EDataID"].value > 0, m.name
         for s in m.signals:
             assert s.minimum is not None and s.maximum is not None, s.name
             assert s.comment or s.name.endswith(("_CRC", "_Counter")) or s.choices, s.name
+
+
+def test_the_uds_ids_come_from_the_dbc():
+    ids = CONTRACT.diagnostics
+    assert (ids.request, ids.response, ids.functional) == (0x7E2, 0x7EA, 0x7DF)
+    assert not set(CONTRACT.diagnostic_names) & set(CONTRACT.by_id)
 
 
 def test_every_field_of_both_dataclasses_rides_on_exactly_one_signal():

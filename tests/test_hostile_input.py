@@ -72,7 +72,8 @@ def test_random_frames_never_crash_the_bus_view(wire):
     for name in view.by_name:
         f = view.frames(name)
         assert f["total"] >= f["invalid"]
-    assert view.unknown_frames == sum(1 for m in wire if m.arbitration_id not in view.tracks)
+    assert view.unknown_frames == sum(1 for m in wire if m.arbitration_id not in view.tracks
+                                      and m.arbitration_id not in CONTRACT.diagnostic_names)
 
 
 @pytest.mark.parametrize("text,words", [

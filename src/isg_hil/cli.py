@@ -24,15 +24,17 @@ from isg_hil.plot import PlotError, plot_run
 from isg_hil.run_inputs import add_strategy_option, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
+from isg_hil.shell import diagnose
 from isg_hil.shell.common import ShellError
 from isg_hil.studies import lookahead as study_defaults
 from isg_hil.studies.lookahead import StudyError
 from isg_hil.studies.optimal import OptimalError
 from isg_hil.sweeps import SweepError
+from isg_hil.shell.faults import FaultError
 
 USER_ERRORS = (config.ConfigError, CycleError, SimulationError, PlotError, ContractError, BusSelectionError,
                ShellError, TraceError, EmbeddedBusError, SweepError, StudyError,
-               OptimalError)
+               OptimalError, FaultError)
 
 
 class UserError(Exception):
@@ -237,7 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
                    default=None, help="run one group of figures (bench: the bus bench's CPU per simulated second)")
     parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "compile": cmd_compile, "sweep": cmd_sweep,
                                   "study": cmd_study_lookahead, "optimal": cmd_optimal,
-                                  **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds)})
+                                  **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds),
+                                  **diagnose.add_parser(sub)})
     return parser
 
 

@@ -41,6 +41,10 @@ def _choice(*choices: str) -> typing.Any:
     return field(metadata={"choices": choices})
 
 
+def _text(length: int) -> typing.Any:
+    return field(metadata={"text": length})
+
+
 @dataclass(frozen=True)
 class Vehicle:
     mass_kg: float = _num(300, 5000)
@@ -217,6 +221,39 @@ class Driver:
 
 
 @dataclass(frozen=True)
+class Debounce:
+    """Counter-based debouncing of one DTC monitor (ISO 14229-1 D.2, AUTOSAR Dem's counter-based
+    debounce with jump to zero): counts up by one per HCU cycle with a failed test, down by one per
+    cycle with a passed one; testFailed at +fail_cycles, testPassed at -pass_cycles."""
+
+    fail_cycles: float = _count(1, 10000)
+    pass_cycles: float = _count(1, 10000)
+
+
+@dataclass(frozen=True)
+class SocWindowMonitor(Debounce):
+    low: float = _num(0, 1)
+    high: float = _num(0, 1)
+
+
+@dataclass(frozen=True)
+class HcuDiagnostics:
+    """`[diagnostics]` of hcu.toml: the HCU's UDS server and fault memory (read by `isg_hil.diag`)."""
+
+    vin: str = _text(17)
+    p2_ms: float = _count(1, 1000)
+    p2_star_ms: float = _count(10, 60000)
+    s3_ms: float = _count(100, 60000)
+    confirm_cycles: float = _count(1, 255)
+    aging_cycles: float = _count(1, 255)
+    lost_communication: Debounce = None  # type: ignore[assignment]
+    invalid_data: Debounce = None  # type: ignore[assignment]
+    implausible_data: Debounce = None  # type: ignore[assignment]
+    soc_window: SocWindowMonitor = None  # type: ignore[assignment]
+    contactor: Debounce = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True)
 class Calibration:
     """All calibration data of the car, one attribute per `ecus/*.toml` file."""
 
@@ -230,6 +267,8 @@ class Calibration:
 
 
 FILES = {"vehicle": Vehicle, "tcu": Tcu, "mcu": Mcu, "bms": Bms, "ems": Ems, "hcu": Hcu, "driver": Driver}
+#: tables of a calibration file that a shell reads (`load_table`), not the model core
+SHELL_TABLES = {"hcu": ("diagnostics",)}
 
 
 def default_ecus_dir() -> Path:
@@ -260,10 +299,20 @@ def load_calibration(ecus_dir: Path | str | None = None) -> Calibration:
     for name, cls in FILES.items():
         path = ecus_dir / f"{name}.toml"
         raw = read_toml(path, ConfigError, f"file not found (calibration of the {name.upper()} is missing)")
+        raw = {k: v for k, v in raw.items() if k not in SHELL_TABLES.get(name, ())}
         parts[name] = _build(cls, raw, str(path), "")
     calibration = Calibration(**parts)
     _check_consistency(calibration, ecus_dir)
     return calibration
+
+
+def load_table(ecus_dir: Path | str | None, name: str, table: str, cls: type) -> typing.Any:
+    """Table `table` of `ecus_dir/name.toml` as the dataclass `cls`, checked like the rest."""
+    path = (Path(ecus_dir) if ecus_dir is not None else default_ecus_dir()) / f"{name}.toml"
+    raw = read_toml(path, ConfigError, f"file not found (calibration of the {name.upper()} is missing)")
+    if table not in raw:
+        raise ConfigError(f"{path}: table [{table}] missing")
+    return _build(cls, raw[table], str(path), table + ".")
 
 
 def _build(cls: type, raw: typing.Any, path: str, prefix: str) -> typing.Any:
@@ -306,6 +355,10 @@ def _check_number(value: typing.Any, meta: typing.Mapping, path: str, key: str) 
 
 
 def _check_value(value: typing.Any, kind: typing.Any, meta: typing.Mapping, path: str, key: str) -> typing.Any:
+    if "text" in meta:
+        if not isinstance(value, str) or len(value) != meta["text"] or not value.isascii() or not value.isprintable():
+            raise ConfigError(f"{path}: key '{key}': expected {meta['text']} printable ASCII characters, got {value!r}")
+        return value
     if meta.get("bool"):
         if not isinstance(value, bool):
             raise ConfigError(f"{path}: key '{key}': expected true or false, got {value!r}")

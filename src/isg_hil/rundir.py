@@ -82,6 +82,12 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
         rows.append(("CPU s per simulated s", ", ".join(shown) + floor))
     if bus.get("host_steal_pct") is not None:
         rows.append(("CPU taken by the host (steal)", f"{bus['host_steal_pct']:.1f} % of the machine's CPU time"))
+    if bus.get("hcu_dtcs") is not None:
+        held = bus["hcu_dtcs"]
+        text = held.get("error") or ", ".join(
+            f"{d['dtc']} {'confirmed' if 'confirmedDTC' in d['bits'] else 'pending' if 'pendingDTC' in d['bits'] else 'stored'}"
+            for d in held["dtcs"] if {'confirmedDTC', 'pendingDTC', 'testFailed'} & set(d["bits"])) or "none"
+        rows.append(("HCU DTCs at the end (read over UDS)", text))
     for name, m in bus.get("memory", {}).get("processes", {}).items():
         growth = f", {m['growth_pct']:+.1f} % after the first cycle" if "growth_pct" in m else ""
         rows.append((f"memory: {name}", f"{m['max_MB']:.0f} MB max{growth}"))

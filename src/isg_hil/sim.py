@@ -212,11 +212,16 @@ class Hcu:
     records and `loop.hcu_cycle`, the `hcu_step` that `run_cycles` calls in every offline run."""
 
     def __init__(self, cal: config.Calibration, opts: RunOptions):
+        self.cal, self.opts = cal, opts
         self.records = Records.of(cal, opts)
         self.regen_mode = VARIANTS[opts.variant].effective_regen(opts.regen)
         self._status_values = operator.attrgetter(*records.STATUS.names)
         scratch = Records.of(cal, opts)      # compile (or load) hcu_cycle now, not in the first HCU cycle
         loop.hcu_cycle(scratch.params, scratch.hcu, scratch.status, scratch.commands)
+
+    def reset(self) -> None:
+        """The state of a freshly started HCU (an ECU reset)."""
+        self.records = Records.of(self.cal, self.opts)
 
     def step(self, status: VehicleStatus) -> HcuCommands:
         r = self.records

@@ -12,6 +12,11 @@ which the contract checks), each value scaled by its own cantools conversion obj
 `Message.encode`/`decode` build dictionaries per frame and cost a real-time loop several times
 more. `tests/test_bus_contract.py` holds both paths to the same bytes and values.
 
+Diagnostic messages (the `DiagRequest` / `DiagResponse` message attributes, as CANdb++ marks
+them) carry ISO 15765-2 frames, not signals: they are kept apart in `BusContract.diagnostics`
+(the HCU's physical request and response IDs and the functional request ID) and need neither a
+cycle time nor E2E protection.
+
 A DBC that breaks these rules is refused at load with a one-line `ContractError`.
 """
 
@@ -49,6 +54,15 @@ FIELD_KINDS = {"bool": bool, "int": int, "float": float}
 
 class ContractError(ValueError):
     """The DBC does not load or does not fit the bus contract (one-line message)."""
+
+
+@dataclass(frozen=True)
+class DiagnosticIds:
+    """The CAN IDs of the HCU's UDS channel: physical request and response, functional request."""
+
+    request: int
+    response: int
+    functional: int | None
 
 
 def _snake(name: str) -> str:
@@ -138,6 +152,22 @@ class MessageCodec:
             setattr(target, b.field, b.safe_value if b.kind is float else b.kind(round(b.safe_value)))
 
 
+def _diagnostic_ids(path: Path, messages: list) -> DiagnosticIds | None:
+    """The HCU's UDS IDs: the request sent to the HCU by a tester (physical, and functional when
+    it is not the HCU's alone: a request with more receivers or none named) and the HCU's response."""
+    if not messages:
+        return None
+    responses = [m for m in messages if _attribute(m, "DiagResponse") == "Yes" and m.senders == ["HCU"]]
+    requests = [m for m in messages if _attribute(m, "DiagRequest") == "Yes"]
+    physical = [m for m in requests if m.name.startswith("HCU_")]
+    functional = [m for m in requests if not m.name.startswith("HCU_")]
+    if len(responses) != 1 or len(physical) != 1 or len(functional) > 1:
+        raise ContractError(f"{path}: diagnostic messages need one HCU_... request, one response sent by the HCU "
+                            f"and at most one functional request; got {', '.join(m.name for m in messages)}")
+    return DiagnosticIds(physical[0].frame_id, responses[0].frame_id,
+                         functional[0].frame_id if functional else None)
+
+
 def _intel_layout(signal) -> tuple:
     """(conversion, start bit, mask, sign bit or 0) of an Intel integer signal in a little-endian payload."""
     mask = (1 << signal.length) - 1
@@ -172,7 +202,11 @@ class BusContract:
         status_fields = {f.name: f for f in fields(VehicleStatus)}
         command_fields = {f.name: f for f in fields(HcuCommands)}
         seen: dict[str, str] = {}
+        diagnostic = []
         for message in self.db.messages:
+            if _attribute(message, "DiagRequest") == "Yes" or _attribute(message, "DiagResponse") == "Yes":
+                diagnostic.append(message)
+                continue
             is_command = message.senders == ["HCU"]
             codec = self._bind(message, command_fields if is_command else status_fields,
                                "HcuCommands" if is_command else "VehicleStatus", seen)
@@ -182,6 +216,8 @@ class BusContract:
             raise ContractError(f"{path}: no signal carries {', '.join(sorted(missing))}")
         self.by_id = {c.frame_id: c for c in self.commands + self.status}
         self.by_name = {c.name: c for c in self.commands + self.status}
+        self.diagnostics = _diagnostic_ids(path, diagnostic)
+        self.diagnostic_names = {m.frame_id: m.name for m in diagnostic}
 
     def _bind(self, message, field_types: dict, owner: str, seen: dict) -> MessageCodec:
         where = f"{self.path}: message {message.name}"

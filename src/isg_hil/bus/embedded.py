@@ -46,6 +46,18 @@ def embedded_port() -> int:
     return int(os.environ.get("ISG_HIL_EMBEDDED_PORT", DEFAULT_PORT))
 
 
+def port_is_free(port: int) -> bool:
+    """True when nothing listens on 127.0.0.1:`port` and it can be bound (checked by binding it)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((LOOPBACK, port))
+        except OSError:
+            return False
+    return True
+
+
 def socketcand_port_default(port: int) -> int:
     """The socketcand port beside embedded port `port`: socketcand's own 29536 next to the
     well-known embedded port, any free port next to a free one (0)."""

@@ -6,6 +6,10 @@ moved on; a message that brought no fresh frame for `timeout_cycles` of its own 
 (GenMsgCycleTime) is timed out. The receiver then uses its safe state until a fresh frame arrives
 again. Time is counted in the receiver's cycles, i.e. in simulated time whatever the time scale:
 a killed sender of a 10 ms message is detected at the third 10 ms cycle without a frame.
+
+`unheard` says more narrowly that no frame at all came (valid or not) for the same timeout: a
+sender that is silent, as opposed to one whose frames are corrupt (the HCU's diagnostics tell
+the two apart: lost communication vs. invalid data).
 """
 
 from __future__ import annotations
@@ -28,9 +32,12 @@ class MessageSupervisor:
         self.lost_frames = 0                    # counter jumps (frames lost in between)
         self.length_errors = 0
         self.range_errors = 0                   # E2E-valid frames with a signal outside its DBC range
+        self.heard = False                      # a frame of any kind since the last tick
+        self.unheard_s = self.timeout_s         # time without any frame
 
     def frame(self, payload: bytes) -> bool:
         """Check one received frame; True when it is fresh and may be used."""
+        self.heard = True
         if len(payload) != self.codec.length:
             self.length_errors += 1
             return False
@@ -55,6 +62,7 @@ class MessageSupervisor:
 
     def tick(self, dt: float) -> bool:
         """Once per receiver cycle of `dt` s: True while the message is valid (not timed out)."""
+        self.unheard_s, self.heard = (0.0 if self.heard else self.unheard_s + dt), False
         if self.fresh:
             self.silent_s, self.fresh = 0.0, False
             self.ever_valid = True
@@ -66,6 +74,11 @@ class MessageSupervisor:
                 if self.ever_valid:
                     self.timeouts += 1
         return not self.timed_out
+
+    @property
+    def unheard(self) -> bool:
+        """No frame at all (valid or not) for the timeout."""
+        return self.unheard_s >= self.timeout_s
 
     @property
     def e2e_errors(self) -> int:

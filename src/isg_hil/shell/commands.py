@@ -14,8 +14,10 @@ import can
 
 from isg_hil import config, jit, sim
 from isg_hil.bus.codec import BusContract
-from isg_hil.bus.embedded import embedded_port
+from isg_hil.bus.embedded import embedded_port, port_is_free
 from isg_hil.bus.selection import describe, open_bus
+from isg_hil.diag.ecu import DiagnosticServer
+from isg_hil.diag.memory_file import default_memory_path
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, is_mf4, mf4_support, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
 from isg_hil.run_inputs import add_strategy_option, with_strategy
@@ -27,6 +29,7 @@ from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, p
 from isg_hil.run_inputs import hcu_knowledge, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
+from isg_hil.shell.faults import FaultInjector, FaultSchedule, parse_fault_spec
 from isg_hil.shell.hcu import BusLost, HcuNode
 from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.freeze import FreezeProbes
@@ -56,6 +59,9 @@ def add_bench_options(p: argparse.ArgumentParser, seconds_type) -> None:
     p.add_argument("--mf4", action="store_true",
                    help="also write OUT/trace.mf4 and OUT/timeseries.mf4 (the plant's and the DBC's decoded physical "
                         "signals, with units) for MDF viewers; needs the mf4 extra")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND[:MESSAGE]@FROM[-TO]",
+                   help="inject a fault of the harness's injector at simulated seconds FROM (to TO), e.g. "
+                        "drop:BMS_Status@20-25 (a silent BMS) or contactor_open@30; repeatable")
     p.add_argument("--hcu-knowledge", default="ours", metavar="ours|linear|FILE",
                    help="what the driver assumes of the HCU's pedal map and regeneration torques (eq. 44-48): "
                         "ours (ecus/hcu.toml; default), linear (eq. 45, nothing known) or an HCU description "
@@ -76,6 +82,8 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     if getattr(plant, "dashboard", None) is not None:
         plant.dashboard.close()          # before the summary is printed below it
     bus = {**plant.bus_summary(), "hcu_knowledge": str(args.hcu_knowledge), **extra}
+    if plant.injector is not None:
+        bus["faults"] = plant.injector.report()
     bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"], bus["bench_stalls"],
                                                    bus.get("relay_cpu_waits", []), bus.get("hcu_cpu_waits", []),
                                                    plant.opts.cycle_s, args.time_scale,
@@ -124,6 +132,9 @@ def _plant_session(args, stack: ExitStack, port: int):
     cal = hcu_knowledge(cal, args.hcu_knowledge)
     if args.mf4 or (args.trace is not None and is_mf4(args.trace)):
         mf4_support()                                 # before anything starts: one line, not a traceback at the end
+    faults = [parse_fault_spec(text) for text in args.fault]
+    for scheduled in faults:
+        scheduled.fault.check(contract)               # one line now, not at the fault's time
     stop = StopFlag().install()
     handle = bring_up_bus(stack, args.interface, args.channel, port, getattr(args, "hcu_via", "embedded"))
     bus = open_bus(handle.config)
@@ -134,6 +145,9 @@ def _plant_session(args, stack: ExitStack, port: int):
     plant = PlantProcess(bus, handle.config, contract, cal, cycle, opts,
                          RealtimeOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait,
                                          spin_s=_spin_s()), trace, stop)
+    if faults:
+        plant.injector = FaultInjector(contract, args.time_scale)
+        plant.on_cycle = FaultSchedule(plant.injector, faults).poll
     if not args.no_ui and sys.stdout.isatty():
         from isg_hil.shell.dashboard import Dashboard
 
@@ -156,7 +170,8 @@ def cmd_plant(args) -> int:
 def cmd_run(args) -> int:
     """Plant here, the HCU as a child process, on one bus."""
     with ExitStack() as stack:
-        plant, handle, out, stop = _plant_session(args, stack, 0)
+        # the well-known port when it is free, so that `isg-hil diag` and `isg-hil hcu` find this bus
+        plant, handle, out, stop = _plant_session(args, stack, embedded_port() if port_is_free(embedded_port()) else 0)
         command = hcu_command(args.hcu_cmd, our_hcu_command(args.variant, args.regen, args.time_scale,
                                                             args.dbc, args.ecus, args.strategy))
         env = {**handle.environment, "ISG_HIL_TIME_SCALE": repr(args.time_scale)}
@@ -177,12 +192,14 @@ def cmd_run(args) -> int:
         stack.callback(freezes.stop)
         _say(args, f"plant on {handle.where()}, HCU pid {hcu.pid}")
         result = plant.run()
+        hcu_dtcs = read_hcu_dtcs(handle.config, plant.contract) if hcu.died() is None else None
         seen = watcher.stop()
         froze = freezes.stop()
         exit_code = hcu.stop()
         first_cycle_s = plant.cycle.duration_s / args.repeat if args.repeat > 1 else None
         _finish(args, plant, result, out, {
             "hcu_command": command, "hcu_exit_code": exit_code, "hcu_priority": str(args.hcu_priority),
+            **({"hcu_dtcs": hcu_dtcs} if hcu_dtcs is not None else {}),
             "memory": memory_summary(seen.get("memory", {}), MEMORY_PERIOD_S, plant.started_wall, args.time_scale,
                                      first_cycle_s, plant.ended_wall),
             **{f"{name}_cpu_waits": in_simulated_time(episodes, plant.started_wall, args.time_scale)
@@ -190,6 +207,23 @@ def cmd_run(args) -> int:
             **({"machine_freezes": in_simulated_time(froze, plant.started_wall, args.time_scale)}
                if freezes.running else {})})
     return 130 if stop else 0
+
+
+def read_hcu_dtcs(bus_config: dict, contract: BusContract) -> dict:
+    """The DTCs the HCU holds at the end of a run, read over UDS like a tester (0x19 0x02 0xFF)."""
+    from isg_hil.diag.dtc import format_dtc, status_words
+    from isg_hil.diag.tester import UdsTester
+
+    if contract.diagnostics is None:
+        return {"error": "the DBC has no diagnostic messages"}
+    bus = open_bus(bus_config)
+    try:
+        with UdsTester(bus, contract.diagnostics, request_timeout_s=2.0) as tester:
+            return {"dtcs": [{"dtc": format_dtc(n), "status": s, "bits": status_words(s)} for n, s in tester.dtcs()]}
+    except Exception as exc:  # an HCU without UDS, or one that does not answer: said in the summary
+        return {"error": f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no answer'}"}
+    finally:
+        bus.shutdown()
 
 
 def hcu_time_scale(given: float | None) -> float:
@@ -216,10 +250,19 @@ def cmd_hcu(args) -> int:
     opts = RunOptions(regen=args.regen, variant=args.variant)
     strategy = sim.Hcu(cal, opts)
     time_scale = hcu_time_scale(args.time_scale)
+    diag_settings = config.load_table(args.ecus, "hcu", "diagnostics", config.HcuDiagnostics)
+    memory_path = fault_memory_path(args.fault_memory)
     bus, bus_config = join_bus(args.interface, args.channel)
     node = HcuNode(bus, contract, strategy, opts.cycle_s, time_scale, stop=stop)
+    if contract.diagnostics is not None:
+        node.diag = DiagnosticServer(contract, diag_settings, memory_path, node.send_diagnostic, cal.hcu.strategy)
+        for warning in node.diag.warnings:
+            print(f"hcu: {warning}", file=sys.stderr)
+    ids = contract.diagnostics
+    uds = (f"UDS 0x{ids.request:03X}/0x{ids.response:03X}, fault memory {memory_path or 'in RAM only'}"
+           if ids is not None else "no UDS (the DBC has no diagnostic messages)")
     print(f"hcu: on {describe(bus_config)}, variant {args.variant}, regen {strategy.regen_mode}, "
-          f"torque split {cal.hcu.strategy}, "
+          f"torque split {cal.hcu.strategy}, {uds}, "
           f"time scale {time_scale:g}, {jit.LOOP} model", file=sys.stderr, flush=True)
     code = 0
     try:
@@ -228,12 +271,21 @@ def cmd_hcu(args) -> int:
         print(f"hcu: {exc}", file=sys.stderr)
         code = 3
     finally:
+        if node.diag is not None:
+            node.diag.close()                  # the fault memory on disk before the process ends
         try:
             bus.shutdown()
         except Exception:  # the connection is already gone: finish python-can's own bookkeeping only
             can.BusABC.shutdown(bus)
         print(node.report(), file=sys.stderr, flush=True)
     return code
+
+
+def fault_memory_path(given: str | None) -> Path | None:
+    """--fault-memory PATH, 'none' (RAM only), else `$ISG_HIL_HCU_MEMORY` or the user's state directory."""
+    if given is None:
+        return default_memory_path()
+    return None if given.lower() == "none" else Path(given)
 
 
 def cmd_trace(args) -> int:
@@ -409,6 +461,9 @@ def add_parsers(sub, add_run_options, positive_float, seconds) -> dict:
     p.add_argument("--variant", default="torquesplit", choices=list(VARIANTS))
     add_strategy_option(p)
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
+    p.add_argument("--fault-memory", default=None, metavar="PATH|none",
+                   help="the DTC memory file, kept across starts (default $ISG_HIL_HCU_MEMORY, else "
+                        "~/.local/state/isg-hil/hcu-fault-memory.json; none: RAM only)")
 
     p = sub.add_parser("trace", help="decode, inspect, plot, convert and compare traces")
     tsub = p.add_subparsers(dest="trace_command", required=True)

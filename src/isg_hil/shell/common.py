@@ -65,6 +65,7 @@ class MessageBook:
         self.periods_us: dict[str, Counter] = {n: Counter() for n in names}
         self.recent: dict[str, deque] = {n: deque(maxlen=self.RECENT) for n in names}
         self.unknown_frames = 0
+        self.diagnostic_frames = 0           # UDS frames between a tester and the HCU (DBC diagnostic messages)
         self.latency = StreamQuantiles()     # wall time from the sender's timestamp to our receive
         self.last_wall: dict[str, float | None] = dict.fromkeys(names)
         self.period_error_us: dict[str, Counter] = {n: Counter() for n in names}

@@ -13,6 +13,10 @@ plans without the ISG (both ISG limits taken as zero, ISG commanded off): withou
 it no longer knows what the machine and the battery allow, without the EMS it cannot split the
 torque against the engine's; the engine alone takes the driver demand. The other signals keep
 their last valid value, and the plant-side ECUs supervise the HCU in turn.
+
+With a `DiagnosticServer` (`isg_hil.diag`) it also keeps a fault memory and answers UDS requests
+on the DBC's diagnostic IDs, once per cycle after its commands are out; an ECUReset starts it
+again as at power-up (new operation cycle, waiting for its peers, counters from zero).
 """
 
 from __future__ import annotations
@@ -36,17 +40,26 @@ class BusLost(ShellError):
 
 class HcuNode:
     def __init__(self, bus: can.BusABC, contract: BusContract, strategy: Hcu, cycle_s: float,
-                 time_scale: float = 1.0, timeout_cycles: int = 3, stop: StopFlag | None = None):
+                 time_scale: float = 1.0, timeout_cycles: int = 3, stop: StopFlag | None = None, diag=None):
         self.bus, self.contract, self.strategy = bus, contract, strategy
         self.cycle_s, self.time_scale = cycle_s, time_scale
+        self.timeout_cycles = timeout_cycles
         self.stop = stop if stop is not None else StopFlag()
-        self.status = contract.status_defaults()
         self.status_by_id = {c.frame_id: c for c in contract.status}
-        self.supervisors = {c.frame_id: MessageSupervisor(c, timeout_cycles) for c in contract.status}
-        self.counters = {c.frame_id: 0 for c in contract.commands}
+        self.diag = diag                     # an isg_hil.diag.DiagnosticServer, or None
         self.cycles = 0
         self.sent = 0
         self.isg_inhibited_cycles = 0
+        self.resets = 0
+        self.power_up()
+
+    def power_up(self) -> None:
+        """The state of a freshly started HCU: defaults, no peer heard, counters from zero."""
+        self.status = self.contract.status_defaults()
+        self.supervisors = {c.frame_id: MessageSupervisor(c, self.timeout_cycles) for c in self.contract.status}
+        self.counters = {c.frame_id: 0 for c in self.contract.commands}
+        self.last_cmd = None
+        self.cycles_since_start = 0
 
     def receive(self) -> None:
         while True:
@@ -58,6 +71,8 @@ class HcuNode:
                 return
             codec = self.status_by_id.get(msg.arbitration_id)
             if codec is None or msg.is_error_frame or msg.is_remote_frame:
+                if self.diag is not None and self.diag.wants(msg.arbitration_id):
+                    self.diag.on_frame(msg)
                 continue
             payload = bytes(msg.data)
             supervisor = self.supervisors[msg.arbitration_id]
@@ -68,8 +83,38 @@ class HcuNode:
         """One HCU cycle; False while it is still waiting for its peers."""
         self.receive()
         valid = {fid: sup.tick(self.cycle_s) for fid, sup in self.supervisors.items()}
-        if not all(sup.ever_valid for sup in self.supervisors.values()):
-            return False
+        established = all(sup.ever_valid for sup in self.supervisors.values())
+        isg_lost = established and self.control(valid)
+        self.cycles_since_start += 1
+        if self.diag is not None:
+            self.diag.cycle(self.supervisors, self.status, self.last_cmd, established,
+                            self.degraded_flags(valid, established, isg_lost), self.cycles_since_start)
+            if self.diag.server.reset_requested is not None:
+                self.diag.server.reset_requested = None
+                self.reset()
+        return established
+
+    def reset(self) -> None:
+        """ECUReset: start again as at power-up (the strategy's state too)."""
+        self.power_up()
+        self.strategy.reset()
+        self.resets += 1
+        if self.diag is not None:
+            self.diag.new_operation_cycle()
+
+    def degraded_flags(self, valid: dict[int, bool], established: bool, isg_lost: bool) -> int:
+        from isg_hil.diag.dids import ISG_INHIBITED, PEER_BITS, WAITING_FOR_PEERS
+
+        flags = 0 if established else WAITING_FOR_PEERS
+        flags |= ISG_INHIBITED if isg_lost else 0
+        for fid, ok in valid.items():
+            sender = self.status_by_id[fid].sender
+            if not ok and sender in PEER_BITS:
+                flags |= 1 << PEER_BITS.index(sender)
+        return flags
+
+    def control(self, valid: dict[int, bool]) -> bool:
+        """Strategy and command frames; True when the ISG was planned out (a peer it needs is lost)."""
         isg_lost = any(not valid[fid] for fid, c in self.status_by_id.items() if c.sender in ISG_NEEDS)
         if isg_lost:                      # plan without the ISG: the engine takes the whole demand
             self.status.isg_motor_limit = self.status.isg_generator_limit = 0.0
@@ -85,7 +130,14 @@ class HcuNode:
                 raise BusLost(f"cannot send {codec.name} on {self.bus.channel_info}: {exc}") from None
             self.sent += 1
         self.cycles += 1
-        return True
+        self.last_cmd = cmd
+        return isg_lost
+
+    def send_diagnostic(self, msg: can.Message) -> None:
+        try:
+            self.bus.send(msg)
+        except (can.CanError, OSError) as exc:
+            raise BusLost(f"cannot send a UDS frame on {self.bus.channel_info}: {exc}") from None
 
     def command_frame(self, codec, cmd) -> can.Message:
         """One command frame with the message's next alive counter and its CRC."""
@@ -110,5 +162,6 @@ class HcuNode:
         e2e = sum(s.e2e_errors for s in self.supervisors.values())
         implausible = sum(s.range_errors for s in self.supervisors.values())
         timeouts = sum(s.timeouts for s in self.supervisors.values())
-        return (f"hcu: {self.cycles} cycles, {self.sent} frames sent, {e2e} E2E errors, "
+        text = (f"hcu: {self.cycles} cycles, {self.sent} frames sent, {e2e} E2E errors, "
                 f"{implausible} implausible frames, {timeouts} peer timeouts, ISG inhibited {self.isg_inhibited_cycles} cycles")
+        return text + (f"\n{self.diag.report()}" if self.diag is not None else "")

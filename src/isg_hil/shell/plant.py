@@ -137,7 +137,7 @@ class PlantProcess:
         self.watch = None                              # () -> reason the HCU cannot answer, or None
         self.started_wall: float | None = None         # time.time() when the cycle started
         self.ended_wall: float | None = None           # time.time() when its loop ended
-        self.injector = None                           # a testing.faults.FaultInjector, or None
+        self.injector = None                           # a shell.faults.FaultInjector, or None
         self.on_cycle = None                           # (t) -> None, once per controller cycle (bench control)
         self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
@@ -162,7 +162,10 @@ class PlantProcess:
                 trace.write(msg)
             codec = self.command_by_id.get(msg.arbitration_id)
             if codec is None or msg.is_error_frame or msg.is_remote_frame:
-                book.unknown_frames += 1
+                if msg.arbitration_id in self.contract.diagnostic_names:
+                    book.diagnostic_frames += 1        # a tester talking to the HCU: traced, not ours
+                else:
+                    book.unknown_frames += 1
                 continue
             book.on_received(codec.name, t)
             book.on_latency(self.timebase.wall() - msg.timestamp)
@@ -414,6 +417,7 @@ class PlantProcess:
             "safe_state_s": round(self.safe_state_s, 3),
             "safe_state_events": self.safe_state_events,
             "unknown_frames": self.book.unknown_frames,
+            "diagnostic_frames": self.book.diagnostic_frames,
             "receive_latency_us": self.book.latency_summary(),
             "loop": stats,
             "bench_stalls": self.stalls.episodes, "bench_stalls_dropped": self.stalls.dropped,

@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from isg_hil.testing.faults import Fault
+from isg_hil.shell.faults import Fault, FaultSchedule
 from isg_hil.testing.scenarios import Scenario
 
 START_MARGIN_S = 15.0    # wall seconds beyond the HCU wait for the bench process itself to come up
@@ -44,8 +44,7 @@ class _Control:
 
     def __init__(self, conn, bench, injector, scenario: Scenario):
         self.conn, self.bench, self.injector = conn, bench, injector
-        self.pending = list(enumerate(scenario.faults, start=1_000_000))   # scheduled faults (ids >= 1e6)
-        self.scheduled_on: dict[int, float | None] = {}
+        self.schedule = FaultSchedule(injector, scenario.faults)         # scheduled faults (ids >= 1e6)
         self.announced = False
 
     def poll(self, t: float) -> None:
@@ -54,15 +53,7 @@ class _Control:
             self.announced = True
             conn.send(("started", bench.started_wall))
         if bench.started_wall is not None:
-            for fault_id, sched in list(self.pending):
-                if t >= sched.from_s:
-                    self.pending.remove((fault_id, sched))
-                    injector.on(fault_id, sched.fault, t)
-                    self.scheduled_on[fault_id] = sched.to_s
-            for fault_id, to_s in list(self.scheduled_on.items()):
-                if to_s is not None and t >= to_s:
-                    injector.off(fault_id, t)
-                    del self.scheduled_on[fault_id]
+            self.schedule.poll(t)
         while conn.poll():
             command, *rest = conn.recv()
             if command == "inject":
@@ -96,7 +87,7 @@ def _bench_main(conn, params: BenchParams) -> None:
     from isg_hil.rundir import summary_of, write_run
     from isg_hil.shell.common import StopFlag
     from isg_hil.shell.plant import PlantProcess, RealtimeOptions
-    from isg_hil.testing.faults import FaultInjector
+    from isg_hil.shell.faults import FaultInjector
 
     bus = trace = None
     try:

@@ -100,8 +100,9 @@ class BusView(can.Listener):
     def on_message_received(self, msg: can.Message) -> None:
         track = self.tracks.get(msg.arbitration_id)
         if track is None or msg.is_error_frame or msg.is_remote_frame:
-            with self.lock:
-                self.unknown_frames += 1
+            if msg.arbitration_id not in self.contract.diagnostic_names:    # UDS frames are the tester's
+                with self.lock:
+                    self.unknown_frames += 1
             return
         with self.lock:
             track.pending.append((msg.timestamp, bytes(msg.data)))

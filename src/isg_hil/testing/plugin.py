@@ -47,7 +47,7 @@ from pathlib import Path
 import pytest
 
 from isg_hil.testing.busview import CATCH_UP_S
-from isg_hil.testing.faults import Fault
+from isg_hil.shell.faults import Fault
 
 RESULTS_KEY = pytest.StashKey[list]()
 LIMITS_KEY = pytest.StashKey[dict]()
@@ -236,7 +236,7 @@ class BenchRun:
         self.process.sleep(seconds)
 
     def inject(self, kind: str, message: str | None = None, **params):
-        """Switch a fault on (see `isg_hil.testing.faults`); returns its handle (`.on_s`)."""
+        """Switch a fault on (see `isg_hil.shell.faults`); returns its handle (`.on_s`)."""
         return self.process.inject(Fault(kind, message, **params))
 
     def clear(self, handle):

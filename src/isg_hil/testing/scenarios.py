@@ -25,7 +25,7 @@ from isg_hil.config import read_toml
 from isg_hil.cycles import CycleError, DriveCycle, load_cycle, parse_segments, sample_segments
 from isg_hil.driver.scripted import PedalWindow
 from isg_hil.options import DRIVERS
-from isg_hil.testing.faults import Fault
+from isg_hil.shell.faults import Fault, ScheduledFault
 
 KEYS = {"description", "cycle", "from_s", "to_s", "segments", "soc", "driver", "pedals", "faults"}
 FAULT_TIME_KEYS = {"from_s", "to_s"}
@@ -33,13 +33,6 @@ FAULT_TIME_KEYS = {"from_s", "to_s"}
 
 class ScenarioError(ValueError):
     """A scenario file or entry that is wrong (one-line message naming the file and the key)."""
-
-
-@dataclass(frozen=True)
-class ScheduledFault:
-    fault: Fault
-    from_s: float
-    to_s: float | None
 
 
 @dataclass(frozen=True)

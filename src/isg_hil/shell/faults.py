@@ -20,7 +20,9 @@ internal fault, whatever the HCU requests; ``bench_pause``: the bench itself fre
 `pause_s` of wall time, as a stall of the host would freeze it (it proves that the harness calls
 such a run inconclusive instead of blaming the HCU).
 
-Each fault is switched on by the test and off again by it, or after `frames` affected frames.
+Each fault is switched on by the test and off again by it, or after `frames` affected frames,
+or on a schedule of simulated times (`FaultSchedule`: a harness scenario's `faults`, or
+`isg-hil run --fault drop:BMS_Status@20-25`).
 The injector records when each fault was on (simulated time) and how many frames it touched;
 the bench reports that in its summary.
 """
@@ -102,6 +104,54 @@ class Fault:
         if self.frames is not None and self.frames < 1:
             raise FaultError(f"fault {self.kind}: frames must be >= 1, got {self.frames}")
         return self
+
+
+@dataclass(frozen=True)
+class ScheduledFault:
+    fault: Fault
+    from_s: float
+    to_s: float | None
+
+
+def parse_fault_spec(text: str) -> ScheduledFault:
+    """'KIND[:MESSAGE]@FROM[-TO]' (simulated seconds), e.g. 'drop:BMS_Status@20-25' or
+    'contactor_open@1'; FaultError naming the problem (the message is checked against the DBC
+    when the fault is switched on)."""
+    what, sep, when = text.partition("@")
+    kind, _, message = what.partition(":")
+    start, dash, end = when.partition("-")
+    try:
+        from_s = float(start)
+        to_s = float(end) if dash else None
+    except ValueError:
+        from_s = -1.0
+        to_s = None
+    if not sep or from_s < 0 or (to_s is not None and not to_s > from_s):
+        raise FaultError(f"--fault {text!r}: expected KIND[:MESSAGE]@FROM[-TO] in simulated seconds, "
+                         "e.g. drop:BMS_Status@20-25")
+    if kind not in KINDS:
+        raise FaultError(f"--fault {text!r}: unknown fault '{kind}' (known: {', '.join(KINDS)})")
+    return ScheduledFault(Fault(kind, message or None), from_s, to_s)
+
+
+class FaultSchedule:
+    """Switches scheduled faults on and off at their simulated times (call `poll` every cycle)."""
+
+    def __init__(self, injector: "FaultInjector", faults, first_id: int = 1_000_000):
+        self.injector = injector
+        self.pending = list(enumerate(faults, start=first_id))
+        self.scheduled_on: dict[int, float | None] = {}
+
+    def poll(self, t: float) -> None:
+        for fault_id, sched in list(self.pending):
+            if t >= sched.from_s:
+                self.pending.remove((fault_id, sched))
+                self.injector.on(fault_id, sched.fault, t)
+                self.scheduled_on[fault_id] = sched.to_s
+        for fault_id, to_s in list(self.scheduled_on.items()):
+            if to_s is not None and t >= to_s:
+                self.injector.off(fault_id, t)
+                del self.scheduled_on[fault_id]
 
 
 @dataclass
