@@ -7,6 +7,12 @@ from isg_hil.cycles import load_cycle
 from isg_hil.options import RunOptions
 
 
+@pytest.fixture(autouse=True)
+def own_fault_memory(tmp_path, monkeypatch):
+    """Every HCU a test starts keeps its DTCs in a file of that test (not the user's state directory)."""
+    monkeypatch.setenv("ISG_HIL_HCU_MEMORY", str(tmp_path / "hcu-fault-memory.json"))
+
+
 @pytest.fixture(scope="session")
 def cal():
     return config.load_calibration()

@@ -33,6 +33,10 @@ CASES = {
     "slow_cycle": ("harness/test_commands.py::test_command_periods_match_the_dbc", "REQ-COM-1", "is off by more than"),
     "stall": ("harness/test_commands.py::test_command_periods_match_the_dbc", "REQ-COM-1",
               "a gap reaches the receivers' timeout"),
+    "dtc_never_confirmed": ("harness/test_diagnostics.py::test_a_silent_peer_sets_its_dtc[BMS_Status]", "REQ-DIA-2",
+                            "not confirmed"),
+    "clear_kept": ("harness/test_diagnostics.py::test_clear_removes_a_dtc_until_the_fault_returns", "REQ-DIA-4",
+                   "still held after 0x14"),
 }
 
 

@@ -14,24 +14,33 @@ a normal HCU. NAME:
   with the brake pedal travel (as REG1 would), instead of depending on engine speed only;
 - slow_cycle: the command frames leave every 15 ms instead of every 10 ms;
 - stall: the HCU freezes once, for 50 ms of wall time, 3 s of simulated time after it starts
-  commanding (the bench keeps time meanwhile: a failure of the HCU, not an overrun of the bench).
+  commanding (the bench keeps time meanwhile: a failure of the HCU, not an overrun of the bench);
+- dtc_never_confirmed: the fault memory needs 255 operation cycles to confirm a DTC (a wrong
+  calibration of its confirmation threshold): DTCs stay pending;
+- clear_kept: 0x14 ClearDiagnosticInformation is answered positively but the memory is kept.
+
+Each has our diagnostics (UDS on the DBC's IDs, the fault memory in ISG_HIL_HCU_MEMORY).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
 
 from isg_hil import config, sim
 from isg_hil.bus.codec import BusContract
+from isg_hil.diag.ecu import DiagnosticServer
+from isg_hil.diag.memory_file import default_memory_path
 from isg_hil.shell.common import StopFlag
 from isg_hil.shell.hcu import BusLost, HcuNode
 from isg_hil.shell.run import join_bus
 from isg_hil.signals import IsgMode
 
-FAULTS = ("ignore_soc_window", "frozen_counter", "bad_crc", "regen_from_pedal_travel", "slow_cycle", "stall")
+FAULTS = ("ignore_soc_window", "frozen_counter", "bad_crc", "regen_from_pedal_travel", "slow_cycle", "stall",
+          "dtc_never_confirmed", "clear_kept")
 STALL_AFTER_CYCLES, STALL_S = 300, 0.05
 
 
@@ -39,6 +48,9 @@ class FaultyStrategy:
     def __init__(self, strategy, fault: str, soc_mid: float):
         self.strategy, self.fault, self.soc_mid = strategy, fault, soc_mid
         self.regen_mode = strategy.regen_mode
+
+    def reset(self):
+        self.strategy.reset()
 
     def step(self, status):
         if self.fault == "ignore_soc_window":
@@ -84,12 +96,20 @@ def main() -> int:
     bus, _ = join_bus(None, None)
     node = FaultyNode(bus, BusContract(None), strategy, opts.cycle_s, time_scale, stop=stop)
     node.fault = args.fault
+    contract = node.contract
+    settings = config.load_table(None, "hcu", "diagnostics", config.HcuDiagnostics)
+    if args.fault == "dtc_never_confirmed":
+        settings = dataclasses.replace(settings, confirm_cycles=255)
+    node.diag = DiagnosticServer(contract, settings, default_memory_path(), node.send_diagnostic)
+    if args.fault == "clear_kept":
+        node.diag.memory.clear = lambda group=0xFFFFFF: None
     print(f"faulty hcu ({args.fault}) at time scale {time_scale:g}", file=sys.stderr, flush=True)
     try:
         node.run(period_s=0.015 if args.fault == "slow_cycle" else None)
     except BusLost as exc:
         print(f"faulty hcu: {exc}", file=sys.stderr)
     finally:
+        node.diag.close()
         try:
             bus.shutdown()
         except Exception:

@@ -7,7 +7,10 @@
   sleep (the bench ended), which is no peer's fault (AUTOSAR's enable condition on the network
   state). A cut bus line looks the same to the HCU and sets no lost-communication DTC either;
 - ``e2e:<node>`` (Uxxxx-81): failed in a cycle in which a frame of the node failed its CRC, alive
-  counter or length check; passed in a cycle with a fresh valid frame and no such error;
+  counter or length check; passed in a cycle with a fresh valid frame and no such error, once
+  every message of the node that had an error brought a valid frame again (so a message whose
+  every frame is corrupt never reports a pass between its errors, whatever the phase of its frames
+  against the HCU's cycle);
 - ``range:<node>`` (Uxxxx-86): the same for E2E-valid frames with a signal outside its DBC range;
 - ``soc:low`` / ``soc:high`` (P0A7D-84/-85): the SoC of a valid BMS status at or beyond the hard
   window of `[diagnostics.soc_window]`;
@@ -34,6 +37,8 @@ class Monitors:
         self.soc_low, self.soc_high = settings.soc_window.low, settings.soc_window.high
         self.seen_e2e: dict[int, int] = {}
         self.seen_range: dict[int, int] = {}
+        self.bad_e2e: dict[int, bool] = {}          # per message: its last event was an error
+        self.bad_range: dict[int, bool] = {}
 
     def run(self, memory: FaultMemory, supervisors: dict[int, MessageSupervisor], status, commands,
             established: bool) -> None:
@@ -43,25 +48,23 @@ class Monitors:
             sups = [supervisors[f] for f in frame_ids]
             if established and awake - (not silent[node]) > 0:
                 memory.report(f"lost:{node}", silent[node])
-            fresh = any(s.silent_s == 0.0 and s.ever_valid for s in sups)     # a valid frame used this cycle
-            e2e = self._new(self.seen_e2e, frame_ids, [s.e2e_errors for s in sups])
-            implausible = self._new(self.seen_range, frame_ids, [s.range_errors for s in sups])
-            if e2e or fresh:
-                memory.report(f"e2e:{node}", e2e)
-            if implausible or fresh:
-                memory.report(f"range:{node}", implausible)
+            fresh = [s.silent_s == 0.0 and s.ever_valid for s in sups]      # a valid frame used this cycle
+            for kind, seen, bad, totals in (("e2e", self.seen_e2e, self.bad_e2e, [s.e2e_errors for s in sups]),
+                                            ("range", self.seen_range, self.bad_range, [s.range_errors for s in sups])):
+                failed = False
+                for fid, total, ok in zip(frame_ids, totals, fresh):
+                    if total > seen.get(fid, 0):
+                        failed = bad[fid] = True
+                    elif ok:
+                        bad[fid] = False
+                    seen[fid] = total
+                if failed:
+                    memory.report(f"{kind}:{node}", True)
+                elif any(fresh) and not any(bad.get(fid, False) for fid in frame_ids):
+                    memory.report(f"{kind}:{node}", False)
         bms_valid = any(supervisors[f].silent_s == 0.0 and supervisors[f].ever_valid for f in self.bms_status)
         if bms_valid:
             memory.report("soc:low", status.soc <= self.soc_low)
             memory.report("soc:high", status.soc >= self.soc_high)
             if commands is not None:
                 memory.report("contactor", bool(commands.contactor_request) and not status.contactor_closed)
-
-    @staticmethod
-    def _new(seen: dict[int, int], frame_ids: list[int], totals: list[int]) -> bool:
-        new = False
-        for fid, total in zip(frame_ids, totals):
-            if total > seen.get(fid, 0):
-                new = True
-            seen[fid] = total
-        return new

@@ -12,8 +12,14 @@ side by side, each worker on an embedded bus of its own; on a shared bus `-n` is
 Fixture `bench`: `bench.start("scenario")` starts the plant bench on that scenario (and the HCU
 under test), waits until the HCU has answered and the cycle runs, and returns a `BenchRun` with
 the decoded bus view (`run.view`), the fault injector (`run.inject(...)`, `with run.fault(...)`),
-`run.require(condition, "what must hold")` for a test's precondition, and the end of the run
-(`run.wait_done()` → summary). Mark a test with `@pytest.mark.requirement("REQ-ID", "what it
+`run.require(condition, "what must hold")` for a test's precondition, `run.restart_hcu()` (stop
+the HCU under test, by SIGKILL unless asked otherwise, and start it again), and the end of the run
+(`run.wait_done()` → summary). Every HCU the plugin starts gets `ISG_HIL_HCU_MEMORY`, a fault
+memory file of the test's own (ours keeps its DTCs there across restarts).
+
+Fixture `uds`: a UDS tester (`isg_hil.diag.tester.UdsTester`: udsoncan's client over can-isotp)
+on the session's bus, addressed with the DBC's diagnostic IDs. Diagnostic requirements carry the
+marker `diagnostics`; `-m "not diagnostics"` deselects them for an HCU without UDS. Mark a test with `@pytest.mark.requirement("REQ-ID", "what it
 checks")`: the summary table and a failure name it.
 
 Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
@@ -86,6 +92,8 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "requirement(id, text): the HCU requirement a harness test checks")
+    config.addinivalue_line("markers", "diagnostics: a requirement on the HCU's UDS diagnostics (REQ-DIA); "
+                                       "deselect with -m 'not diagnostics' for an HCU without UDS")
     config.stash[RESULTS_KEY] = []
     config.pluginmanager.register(_ResultCollector(config.stash[RESULTS_KEY]), "isg-hil-results")
     _run_serially_on_a_shared_bus(config)
@@ -210,11 +218,31 @@ def hil(pytestconfig):
 class BenchRun:
     """A running scenario: the bus view, the faults, the bench's summary at the end."""
 
-    def __init__(self, name, process, view, hcu, out: Path, watch=None):
+    def __init__(self, name, process, view, hcu, out: Path, watch=None, starter=None):
         self.scenario = name
         self.process, self.view, self.hcu, self.out = process, view, hcu, out
         self.watch = watch                   # the HCU's run-queue wait (realtime.schedstat), if we started it
+        self.starter = starter               # () -> (HcuProcess, watch): starts the HCU under test again
+        self.restarts = 0
         self.summary: dict | None = None
+
+    def restart_hcu(self, kill: bool = True) -> float:
+        """Stop the HCU under test (SIGKILL: nothing flushed; else SIGTERM) and start it again; the
+        simulated time at which it was stopped. An HCU the plugin did not start cannot be restarted:
+        the test is inconclusive."""
+        import signal
+
+        if self.hcu is None or self.starter is None:
+            pytest.skip(f"{INCONCLUSIVE}the HCU under test is external (--hcu-external): it cannot be restarted")
+        stopped = self.now()
+        if kill:
+            self.hcu.process.send_signal(signal.SIGKILL)
+        self.hcu.stop()
+        if self.watch is not None:
+            self.watch.stop()
+        self.restarts += 1
+        self.hcu, self.watch = self.starter(self.restarts)
+        return stopped
 
     @property
     def trace(self) -> Path:
@@ -322,22 +350,29 @@ class HarnessBench:
                              hcu_knowledge=hil.option("hcu_knowledge"))
         process = BenchProcess(params)
         self.stack.callback(process.stop)
-        hcu = watch = None
+        hcu = watch = starter = None
         if not hil.option("hcu_external"):
             command = hcu_command(hil.option("hcu_cmd"), our_hcu_command("torquesplit", "reg3", scale,
                                                                           hil.option("dbc"), hil.option("ecus")))
-            hcu = HcuProcess(command, {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale)}, out / "hcu.log",
-                             hil.scheduling)
-            self.stack.callback(hcu.stop)
+            environment = {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale),
+                           "ISG_HIL_HCU_MEMORY": str(out / "hcu-fault-memory.json")}
             counted = _wait_counted_ms(hil.config, scale, "max_hcu_wait_hcu_cycles")
-            watch = RunQueueWatch(hcu.pid, min_wait_ms=counted).start()
-            self.stack.callback(watch.stop)
+
+            def starter(restarts: int = 0):
+                log = out / ("hcu.log" if not restarts else f"hcu-{restarts + 1}.log")
+                process = HcuProcess(command, environment, log, hil.scheduling)
+                self.stack.callback(process.stop)
+                waits = RunQueueWatch(process.pid, min_wait_ms=counted).start()
+                self.stack.callback(waits.stop)
+                return process, waits
+
+            hcu, watch = starter()
         try:
             process.wait_started(params.hcu_wait_s + START_MARGIN_S, hcu.died if hcu else lambda: None)
         except BenchStartError as exc:
             pytest.fail(f"scenario {scenario}: {exc} (HCU log: {out / 'hcu.log'})", pytrace=False)
         view.t0_wall = process.started_wall
-        run = BenchRun(scenario, process, view, hcu, out, watch)
+        run = BenchRun(scenario, process, view, hcu, out, watch, starter)
         self.runs.append(run)
         return run
 
@@ -400,6 +435,24 @@ def bench(hil, request):
 
 
 BENCH_KEY = pytest.StashKey[HarnessBench]()
+
+
+@pytest.fixture
+def uds(hil):
+    """A UDS tester on the session's bus (udsoncan over can-isotp, the DBC's diagnostic IDs)."""
+    from isg_hil.bus.selection import open_bus
+    from isg_hil.diag.tester import UdsTester
+
+    ids = hil.contract.diagnostics
+    if ids is None:
+        pytest.fail(f"{hil.contract.path} has no diagnostic messages (DiagRequest/DiagResponse): "
+                    "the UDS requirements need the HCU's request and response IDs", pytrace=False)
+    bus = open_bus(hil.bus_config)
+    tester = UdsTester(bus, ids)
+    tester.client.open()
+    yield tester
+    tester.client.close()
+    _shutdown(bus)
 
 
 def _bench_limits(config) -> dict:
