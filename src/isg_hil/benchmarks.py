@@ -320,7 +320,86 @@ def bench_bench(seconds_1x: float, seconds_10x: float) -> dict:
     return figures
 
 
-GROUPS = ("codec", "bus", "socketcand", "realtime", "roundtrip", "offline", "sweep", "bench")
+def bench_diag(seconds: float, poll_hz: float = 10.0) -> dict:
+    """`isg-hil run` at 1x twice, the second time with a UDS tester reading three DIDs (0x22 F190,
+    0100, 0104) at `poll_hz`: the HCU's command period (wall time, from the trace's send stamps of
+    HCU_McuCommand) with and without the tester, and the tester's response times."""
+    import os
+    import socket
+    import subprocess
+    import sys
+    import tempfile
+    import threading
+
+    import numpy as np
+
+    from isg_hil.bus.codec import BusContract
+    from isg_hil.bus.selection import open_bus
+    from isg_hil.bus.trace import read_trace
+    from isg_hil.diag import dids
+    from isg_hil.diag.tester import UdsTester
+
+    contract = BusContract()
+    mcu = contract.by_name["HCU_McuCommand"].frame_id
+    figures = {}
+    for name, polled in (("alone", False), ("polled", True)):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        env = {**os.environ, "ISG_HIL_EMBEDDED_PORT": str(port), "ISG_HIL_SOCKETCAND_PORT": "0"}
+        with tempfile.TemporaryDirectory() as tmp:
+            command = [sys.executable, "-m", "isg_hil.cli", "run", "--no-ui", "--cycle", "nedc", "--to", repr(seconds),
+                       "--time-scale", "1", "--out", tmp]
+            env["ISG_HIL_HCU_MEMORY"] = str(Path(tmp) / "hcu-fault-memory.json")
+            proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            answers: list[float] = []
+            done = threading.Event()
+
+            def poll() -> None:
+                deadline = time.monotonic() + 60.0
+                while not done.is_set():
+                    try:
+                        bus = open_bus({"interface": "embedded", "channel": f"127.0.0.1:{port}"})
+                        break
+                    except Exception:  # the bench is not up yet
+                        if time.monotonic() > deadline:
+                            return
+                        time.sleep(0.2)
+                with UdsTester(bus, contract.diagnostics) as tester:
+                    next_t = time.monotonic()
+                    while not done.is_set():
+                        start = time.perf_counter()
+                        try:
+                            tester.read(dids.VIN, dids.SOC, dids.DEGRADED)
+                            answers.append(time.perf_counter() - start)
+                        except Exception:  # the HCU not up yet, or gone at the end
+                            pass
+                        next_t += 1.0 / poll_hz
+                        done.wait(max(0.0, next_t - time.monotonic()))
+                bus.shutdown()
+
+            thread = threading.Thread(target=poll, daemon=True) if polled else None
+            if thread:
+                thread.start()
+            proc.wait()
+            done.set()
+            if thread:
+                thread.join(10)
+            stamps = np.array([m.timestamp for m in read_trace(Path(tmp) / "trace.log") if m.arbitration_id == mcu])
+        periods_ms = np.diff(stamps) * 1e3
+        figures[f"diag_{name}_period_ms_p50"] = float(np.percentile(periods_ms, 50))
+        figures[f"diag_{name}_period_ms_p99"] = float(np.percentile(periods_ms, 99))
+        figures[f"diag_{name}_period_ms_max"] = float(periods_ms.max())
+        if polled:
+            figures["diag_answers"] = len(answers)
+            figures["diag_answer_ms_p50"] = float(np.percentile(answers, 50) * 1e3) if answers else float("nan")
+            figures["diag_answer_ms_p99"] = float(np.percentile(answers, 99) * 1e3) if answers else float("nan")
+    figures["diag_note"] = (f"isg-hil run, NEDC 0-{seconds:g} s at 1x, our HCU; the tester reads 3 DIDs at "
+                            f"{poll_hz:g} Hz ({figures.get('diag_answers', 0)} answers)")
+    return figures
+
+
+GROUPS = ("codec", "bus", "socketcand", "realtime", "roundtrip", "offline", "sweep", "bench", "diag")
 
 
 def run_all(quick: bool, only: str | None = None) -> dict:
@@ -345,6 +424,8 @@ def run_all(quick: bool, only: str | None = None) -> dict:
         figures.update(bench_sweep(1000, 195.0 if quick else None))
     if "bench" in wanted:
         figures.update(bench_bench(10.0 if quick else 120.0, 30.0 if quick else 400.0))
+    if "diag" in wanted:
+        figures.update(bench_diag(15.0 if quick else 60.0))
     return figures
 
 
@@ -374,6 +455,11 @@ ROWS = [
     ("status period error p99 at 1x, 100 us spin", "bench_1x_spin_period_error_ms_p99", "bench_1x_period_error_ms_p99", "ms"),
     ("status period error p99 at 10x", "bench_10x_period_error_ms_p99", None, "ms"),
     ("plant wakes late by a step or more at 10x", "bench_10x_missed_pct", None, "%"),
+    ("HCU command period p50 at 1x, tester at 10 Hz", "diag_polled_period_ms_p50", "diag_alone_period_ms_p50", "ms"),
+    ("HCU command period p99 at 1x, tester at 10 Hz", "diag_polled_period_ms_p99", "diag_alone_period_ms_p99", "ms"),
+    ("HCU command period max at 1x, tester at 10 Hz", "diag_polled_period_ms_max", "diag_alone_period_ms_max", "ms"),
+    ("UDS answer 0x22 (3 DIDs) p50 at 1x", "diag_answer_ms_p50", None, "ms"),
+    ("UDS answer 0x22 (3 DIDs) p99 at 1x", "diag_answer_ms_p99", None, "ms"),
 ]
 
 
@@ -397,7 +483,8 @@ def print_table(figures: dict) -> None:
                       "-" if not b else f"{ours / b:.2f}")
     Console().print(table)
     if "rt_500us_steps" not in figures or "sweep_n" not in figures:
-        print("note: " + "; ".join(figures[k] for k in ("offline_note", "sweep_note", "bench_note") if k in figures))
+        print("note: " + "; ".join(figures[k] for k in ("offline_note", "sweep_note", "bench_note", "diag_note")
+                                   if k in figures))
         return
     print(f"0.5 ms step: lateness p99 {figures['rt_500us_jitter_us_p99']:.1f} us (time.sleep: "
           f"{figures['rt_500us_naive_jitter_us_p99']:.1f} us), {figures['rt_500us_deadline_misses']} misses "

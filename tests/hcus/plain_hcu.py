@@ -43,7 +43,8 @@ def main() -> int:
     scale = float(os.environ.get("ISG_HIL_TIME_SCALE", "1"))
     commands = [db.get_message_by_name(n) for n in ("HCU_EmsCommand", "HCU_McuCommand", "HCU_TcuCommand",
                                                      "HCU_BmsCommand")]
-    data_id = {m.frame_id: int(m.dbc.attributes["E2EDataID"].value) for m in db.messages}
+    data_id = {m.frame_id: int(m.dbc.attributes["E2EDataID"].value) for m in db.messages
+               if "E2EDataID" in m.dbc.attributes}        # the diagnostic messages carry no E2E
     by_id = {db.get_message_by_name(n).frame_id: n for n in NEEDED}
     counters = {m.frame_id: 0 for m in commands}
     status: dict[str, dict] = {}

@@ -138,9 +138,16 @@ def _read_candump(path: Path, warn):
 
 
 def decode_frames(path: Path, contract: BusContract, warn=None):
-    """(timestamp, message name, decoded signals) per frame; unknown IDs give name None."""
+    """(timestamp, message name, decoded signals) per frame; unknown IDs give name None; the frames
+    of the diagnostic messages their ISO-TP frame type and, reassembled, their UDS service."""
+    from isg_hil.bus.uds_frames import UdsReassembler
+
+    uds = UdsReassembler(contract.diagnostics) if contract.diagnostics is not None else None
     for msg in read_trace(path, warn):
         codec = contract.by_id.get(msg.arbitration_id)
+        if codec is None and uds is not None and uds.handles(msg.arbitration_id) and not msg.is_extended_id:
+            yield msg.timestamp, contract.diagnostic_names[msg.arbitration_id], uds.feed(msg.arbitration_id, bytes(msg.data))
+            continue
         if codec is None:
             yield msg.timestamp, None, {"id": f"0x{msg.arbitration_id:03X}", "data": msg.data.hex()}
             continue

@@ -9,6 +9,10 @@ raises `TimeoutException`.
 
 from __future__ import annotations
 
+import logging
+import time
+
+import can
 import isotp
 import udsoncan
 from udsoncan.client import Client
@@ -23,12 +27,28 @@ from isg_hil.diag.transport import PARAMS
 #: machine must not call a late scheduler slot a missing ECU
 P2_TIMEOUT_S = 0.5
 P2_STAR_TIMEOUT_S = 6.0
+LOGGERS = ("UdsClient", "Connection[isg-hil tester]")
+for _name in LOGGERS:             # udsoncan logs every timeout; a tester's caller reports them itself
+    logging.getLogger(_name).addHandler(logging.NullHandler())
+    logging.getLogger(_name).propagate = False
+
+
+class _Stack(isotp.CanStack):
+    """can-isotp's stack on python-can, whose receive thread outlives a closed bus quietly (the
+    requests then time out) instead of dying with a traceback."""
+
+    def _rx_canbus(self, timeout):
+        try:
+            return super()._rx_canbus(timeout)
+        except can.CanError:
+            time.sleep(timeout or 0.01)
+            return None
 
 
 class UdsTester:
     def __init__(self, bus, ids: DiagnosticIds, request_timeout_s: float = 8.0):
         self.ids = ids
-        self.stack = isotp.CanStack(bus, address=isotp.Address(isotp.AddressingMode.Normal_11bits, txid=ids.request,
+        self.stack = _Stack(bus, address=isotp.Address(isotp.AddressingMode.Normal_11bits, txid=ids.request,
                                                                rxid=ids.response), params=PARAMS)
         self.functional_stack = None
         if ids.functional is not None:
@@ -36,7 +56,7 @@ class UdsTester:
                 rxfn=lambda timeout: None, txfn=lambda msg: bus.send(_to_can(msg)),
                 address=isotp.Address(isotp.AddressingMode.Normal_11bits, txid=ids.functional, rxid=ids.response),
                 params=PARAMS)
-        self.connection = PythonIsoTpConnection(self.stack)
+        self.connection = PythonIsoTpConnection(self.stack, name="isg-hil tester")
         config = dict(udsoncan.configs.default_client_config)
         config.update(data_identifiers=dict(dids.CODECS), request_timeout=request_timeout_s,
                       p2_timeout=P2_TIMEOUT_S, p2_star_timeout=P2_STAR_TIMEOUT_S,
