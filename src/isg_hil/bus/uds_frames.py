@@ -8,6 +8,7 @@ frame that completes a request or a response gives its service, its sub-function
 
 from __future__ import annotations
 
+import logging
 from collections import deque
 
 import isotp
@@ -19,7 +20,9 @@ from isg_hil.bus.codec import DiagnosticIds
 
 FRAME_TYPES = {0: "single", 1: "first", 2: "consecutive", 3: "flow control"}
 LISTEN = {"listen_mode": True, "max_frame_size": 4095, "rx_consecutive_frame_timeout": 10 ** 9,
-          "rx_flowcontrol_timeout": 10 ** 9}
+          "rx_flowcontrol_timeout": 10 ** 9, "logger_name": "isg-hil.trace.isotp"}
+logging.getLogger(LISTEN["logger_name"]).addHandler(logging.NullHandler())   # a stray frame is shown, not logged
+logging.getLogger(LISTEN["logger_name"]).propagate = False
 
 
 class UdsReassembler:

@@ -139,7 +139,7 @@ def dtc_table(senders: list[str], settings: HcuDiagnostics | None = None) -> lis
                       "hybrid battery SoC at or above the BMS's hard maximum (J2012 has no generic 'SoC high' code)",
                       settings.soc_window, True),
         DtcDefinition(parse_code("P0AA2", FTB_NONE), "contactor",
-                      "hybrid battery contactor open while the HCU requests it closed and ISG torque", settings.contactor, True),
+                      "hybrid battery contactor open while the HCU requests it closed (J2012: positive contactor stuck open)", settings.contactor, True),
     ]
     return table
 

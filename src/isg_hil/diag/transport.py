@@ -14,6 +14,7 @@ state, a truncated first frame, ...) are dropped by can-isotp; `errors` counts t
 
 from __future__ import annotations
 
+import logging
 from collections import Counter, deque
 from typing import Callable
 
@@ -24,7 +25,10 @@ from isg_hil.bus.codec import DiagnosticIds
 
 PARAMS = {"stmin": 0, "blocksize": 0, "tx_padding": 0xCC, "tx_data_min_length": 8, "tx_data_length": 8,
           "rx_flowcontrol_timeout": 1000, "rx_consecutive_frame_timeout": 1000, "max_frame_size": 4095,
-          "blocking_send": False, "can_fd": False}
+          "blocking_send": False, "can_fd": False, "logger_name": "isg-hil.isotp"}
+# can-isotp logs each dropped frame; the HCU counts them (`errors`) and must not print in its cycle
+logging.getLogger(PARAMS["logger_name"]).addHandler(logging.NullHandler())
+logging.getLogger(PARAMS["logger_name"]).propagate = False
 
 
 class ServerTransport:

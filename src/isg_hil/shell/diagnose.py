@@ -13,6 +13,7 @@ vcan0, else the embedded bus of a running `isg-hil run` or `plant` on its well-k
 from __future__ import annotations
 
 import argparse
+import time
 
 import udsoncan
 
@@ -26,9 +27,13 @@ def add_parser(sub) -> dict:
     p.add_argument("--interface", default=None, help="python-can interface (default: as `isg-hil hcu` joins)")
     p.add_argument("--channel", default=None, help="python-can channel")
     p.add_argument("--dbc", default=None, help="bus contract with the diagnostic IDs (default dbc/isg_hybrid.dbc)")
+    p.add_argument("--wait", type=float, default=0.0, metavar="S",
+                   help="wait up to S seconds for the bus and the HCU to answer (a bench that is starting)")
     verbs = p.add_subparsers(dest="diag_command", required=True)
     q = verbs.add_parser("dtc", help="DTCs whose status matches a mask, with their status in words")
-    q.add_argument("--mask", type=_byte, default=0xFF, help="status mask (default 0xFF: every DTC with a bit set)")
+    q.add_argument("--mask", type=_byte, default=0x2F,
+                   help="status mask (default 0x2F: failed now, this cycle or since the last clear, pending or "
+                        "confirmed; 0xFF: every DTC with a bit set)")
     verbs.add_parser("supported", help="every DTC the HCU supports, with its status")
     q = verbs.add_parser("clear", help="clear the fault memory (all DTCs, or one)")
     q.add_argument("dtc", nargs="?", default=None, help="one DTC, e.g. U0111-87 (default: all)")
@@ -70,11 +75,26 @@ def cmd_diag(args) -> int:
             identifiers = [dids.parse_did(text) for text in args.identifiers]
         except ValueError as exc:
             raise ShellError(str(exc)) from None
-    bus, config = join_bus(args.interface, args.channel)
+    deadline = time.monotonic() + args.wait
+    while True:
+        try:
+            bus, config = join_bus(args.interface, args.channel)
+            break
+        except ShellError:
+            if time.monotonic() >= deadline:
+                raise
+            time.sleep(0.5)
     where = f"0x{ids.request:03X}/0x{ids.response:03X} on {config.get('interface')}:{config.get('channel', '')}"
     texts = _texts(contract)
     try:
         with UdsTester(bus, ids) as tester:
+            while True:                        # --wait: until the HCU answers a TesterPresent
+                try:
+                    tester.client.tester_present()
+                    break
+                except udsoncan.exceptions.TimeoutException:
+                    if time.monotonic() >= deadline:
+                        raise
             if args.diag_command in ("dtc", "supported"):
                 records = tester.dtcs(args.mask) if args.diag_command == "dtc" else tester.supported_dtcs()
                 if not records:
