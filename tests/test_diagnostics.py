@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 import uuid
+from pathlib import Path
 
 import can
 import pytest
@@ -371,3 +372,13 @@ def test_malformed_isotp_frames_and_payloads_never_stop_the_control_cycle(wire):
         assert payload[0] == 0x7F and len(payload) == 3 or payload[0] & 0x40, payload
     assert node.cycles_since_start == 5
     node.bus.shutdown()
+
+
+def test_docs_list_every_dtc_and_did():
+    text = (Path(__file__).resolve().parents[1] / "docs" / "diagnostics.md").read_text()
+    for d in dtc_table(SENDERS, SETTINGS):
+        row = next((line for line in text.splitlines() if line.startswith(f"| {d.name} ")), None)
+        assert row is not None, f"docs/diagnostics.md has no row for {d.name}"
+        assert f"`{d.monitor}`" in row and f"{int(d.debounce.fail_cycles)} / {int(d.debounce.pass_cycles)}" in row, row
+    for did in dids.CODECS:
+        assert f"| {did:04X} |" in text, f"docs/diagnostics.md has no row for DID {did:04X}"

@@ -50,6 +50,8 @@ bus = summary["bus"]
 assert bus["interface"] == "socketcan" and bus["channel"] == "vcan0", bus
 assert summary["completed"], "the cycle did not complete"
 assert bus["hcu_pid"], "no HCU process"
+# the run read the HCU's DTCs over UDS on vcan0 at its end (ISO-TP through the kernel's CAN stack)
+assert "dtcs" in bus.get("hcu_dtcs", {}), f"no UDS answer on vcan0: {bus.get('hcu_dtcs')}"
 lines = open(f"{out}/candump.log").read().splitlines()
 assert lines, "candump captured nothing"
 done = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", "dbc/isg_hybrid.dbc"],
