@@ -96,7 +96,11 @@ def test_cantools_decodes_every_frame_and_every_message_appears(bus_run):
     lines = done.stdout.splitlines()
     assert lines and all(" :: " in line for line in lines), [line for line in lines if " :: " not in line][:3]
     names = {line.split(" :: ")[1].split("(")[0] for line in lines}
-    assert names == {m.name for m in BusContract().db.messages}
+    contract = BusContract()
+    cyclic = {m.name for m in contract.db.messages} - set(contract.diagnostic_names.values())
+    assert cyclic <= names
+    # the run reads the HCU's DTCs over UDS at its end (physical request and response, no functional one)
+    assert names - cyclic == {"HCU_DiagRequest", "HCU_DiagResponse"}
 
 
 def test_median_periods_are_the_dbc_cycle_times_divided_by_the_time_scale(bus_run):

@@ -399,7 +399,64 @@ def bench_diag(seconds: float, poll_hz: float = 10.0) -> dict:
     return figures
 
 
-GROUPS = ("codec", "bus", "socketcand", "realtime", "roundtrip", "offline", "sweep", "bench", "diag")
+def bench_fmu(steps: int) -> dict:
+    """One 1 ms plant step through the exported FMU (FMPy's FMU2Slave: set 7 inputs, doStep, get 16
+    outputs) against the same step of the native plant behind the same boundary (`PlantModel`)."""
+    import tempfile
+
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+
+    from isg_hil import config
+    from isg_hil.fmu.export import export
+    from isg_hil.fmu.plant_model import PlantModel
+    from isg_hil.plant.boundary import INPUTS, OUTPUTS
+
+    model = PlantModel(config.load_calibration())
+    values = {"engine_combustion_torque": 60.0, "engine_fuel_per_joule": 2.2e-7, "gear": 1, "clutch_capacity": 200.0}
+
+    def native_step():
+        for name, value in values.items():
+            model.set(name, value)
+        model.step(0.001)
+        return [model.get(p.name) for p in OUTPUTS]
+
+    native_step()
+    start = time.perf_counter()
+    for _ in range(steps):
+        native_step()
+    native_us = (time.perf_counter() - start) / steps * 1e6
+    with tempfile.TemporaryDirectory() as tmp:
+        path = str(export(Path(tmp) / "plant.fmu"))
+        md = fmpy.read_model_description(path)
+        refs = {v.name: v.valueReference for v in md.modelVariables}
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path, unzipdir=str(Path(tmp) / "x")),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="plant")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        reals = [p.name for p in INPUTS if p.kind == "Real" and p.name in values]
+        real_in = [refs[n] for n in reals]
+        real_out = [refs[p.name] for p in OUTPUTS if p.kind == "Real"]
+        bool_out = [refs[p.name] for p in OUTPUTS if p.kind == "Boolean"]
+        fmu.setInteger([refs["gear"]], [1])
+        t = 0.0
+        start = time.perf_counter()
+        for _ in range(steps):
+            fmu.setReal(real_in, [values[n] for n in reals])
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=0.001)
+            fmu.getReal(real_out)
+            fmu.getBoolean(bool_out)
+            t += 0.001
+        fmu_us = (time.perf_counter() - start) / steps * 1e6
+        fmu.terminate()
+        fmu.freeInstance()
+    return {"fmu_step_us": fmu_us, "fmu_native_step_us": native_us,
+            "fmu_note": f"one 1 ms plant step with inputs and outputs, {steps} steps; the bench at 1x needs 1000 per second"}
+
+
+GROUPS = ("codec", "bus", "socketcand", "realtime", "roundtrip", "offline", "sweep", "bench", "diag", "fmu")
 
 
 def run_all(quick: bool, only: str | None = None) -> dict:
@@ -426,6 +483,8 @@ def run_all(quick: bool, only: str | None = None) -> dict:
         figures.update(bench_bench(10.0 if quick else 120.0, 30.0 if quick else 400.0))
     if "diag" in wanted:
         figures.update(bench_diag(15.0 if quick else 60.0))
+    if "fmu" in wanted:
+        figures.update(bench_fmu(2000 if quick else 20000))
     return figures
 
 
@@ -460,6 +519,7 @@ ROWS = [
     ("HCU command period max at 1x, tester at 10 Hz", "diag_polled_period_ms_max", "diag_alone_period_ms_max", "ms"),
     ("UDS answer 0x22 (3 DIDs) p50 at 1x", "diag_answer_ms_p50", None, "ms"),
     ("UDS answer 0x22 (3 DIDs) p99 at 1x", "diag_answer_ms_p99", None, "ms"),
+    ("plant step through the FMU (FMPy, 1 ms)", "fmu_step_us", "fmu_native_step_us", "us"),
 ]
 
 
@@ -483,7 +543,8 @@ def print_table(figures: dict) -> None:
                       "-" if not b else f"{ours / b:.2f}")
     Console().print(table)
     if "rt_500us_steps" not in figures or "sweep_n" not in figures:
-        print("note: " + "; ".join(figures[k] for k in ("offline_note", "sweep_note", "bench_note", "diag_note")
+        print("note: " + "; ".join(figures[k] for k in ("offline_note", "sweep_note", "bench_note", "diag_note",
+                                                           "fmu_note")
                                    if k in figures))
         return
     print(f"0.5 ms step: lateness p99 {figures['rt_500us_jitter_us_p99']:.1f} us (time.sleep: "

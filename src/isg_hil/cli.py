@@ -31,10 +31,11 @@ from isg_hil.studies.lookahead import StudyError
 from isg_hil.studies.optimal import OptimalError
 from isg_hil.sweeps import SweepError
 from isg_hil.shell.faults import FaultError
+from isg_hil.fmu.export import FmuError
 
 USER_ERRORS = (config.ConfigError, CycleError, SimulationError, PlotError, ContractError, BusSelectionError,
                ShellError, TraceError, EmbeddedBusError, SweepError, StudyError,
-               OptimalError, FaultError)
+               OptimalError, FaultError, FmuError)
 
 
 class UserError(Exception):
@@ -176,6 +177,25 @@ def cmd_compile(args) -> int:
     return 0
 
 
+def cmd_fmu(args) -> int:
+    from isg_hil.fmu import export
+
+    if args.fmu_command == "export":
+        path = export.export(args.out, args.ecus, args.variant, args.dt)
+        problems = export.validate(path)
+        if problems:
+            raise export.FmuError(f"{path}: FMPy finds the exported FMU invalid: {problems[0]}")
+        print(f"{path}: FMI 2.0 co-simulation, {len(export.parameters(config.load_calibration(args.ecus), args.variant))} "
+              f"parameters, valid (FMPy)")
+        return 0
+    problems = export.validate(args.fmu)
+    for problem in problems:
+        print(f"{args.fmu}: {problem.strip()}")
+    if not problems:
+        print(f"{args.fmu}: valid (FMPy)")
+    return 1 if problems else 0
+
+
 def cmd_benchmark(args) -> int:
     from isg_hil import benchmarks
 
@@ -230,6 +250,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controls", type=_repeat, default=40, help="ISG torque steps between its limits (default 40)")
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     p.add_argument("--out", type=Path, required=True, help="directory for optimal.csv, summary.json, optimal.png")
+    p = sub.add_parser("fmu", help="our plant as an FMI 2.0 co-simulation FMU: export it, validate an FMU")
+    verbs = p.add_subparsers(dest="fmu_command", required=True)
+    q = verbs.add_parser("export", help="build OUT.fmu of our plant (PythonFMU), checked by FMPy's validation")
+    q.add_argument("out", type=Path, metavar="OUT.fmu")
+    q.add_argument("--variant", default="torquesplit", choices=list(VARIANTS), help="vehicle variant (default torquesplit)")
+    q.add_argument("--dt", type=_positive_float, default=0.001, metavar="SECONDS", help="plant step (default 0.001)")
+    q.add_argument("--ecus", type=Path, default=None, help="calibration directory (default ecus/)")
+    q = verbs.add_parser("validate", help="FMPy's validation of an FMU; exit status 1 with its problems")
+    q.add_argument("fmu", type=Path, metavar="FMU")
     p = sub.add_parser("compile", help="compile the model core into numba's disk cache now, not at the start of a run")
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     p = sub.add_parser("benchmark", help="benchmarks: our figures next to baselines measured in the same run")
@@ -238,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", choices=BENCHMARK_GROUPS,
                    default=None, help="run one group of figures (bench: the bus bench's CPU per simulated second)")
     parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "compile": cmd_compile, "sweep": cmd_sweep,
-                                  "study": cmd_study_lookahead, "optimal": cmd_optimal,
+                                  "study": cmd_study_lookahead, "optimal": cmd_optimal, "fmu": cmd_fmu,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds),
                                   **diagnose.add_parser(sub)})
     return parser
