@@ -74,6 +74,10 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=_positive_float, default=0.001, metavar="SECONDS", help="plant step (default 0.001)")
     p.add_argument("--soc", type=float, default=None, help="initial SoC (default bms.toml soc_initial)")
     p.add_argument("--ecus", type=Path, default=None, help="calibration directory (default: the repository's ecus/)")
+    p.add_argument("--plant-fmu", type=Path, default=None, metavar="PATH.fmu",
+                   help="an FMI 2.0 co-simulation FMU as the plant (docs/fmu.md); needs --fmu-map")
+    p.add_argument("--fmu-map", type=Path, default=None, metavar="MAP.toml",
+                   help="the FMU's variables for the plant's inputs and outputs, units, signs, parameters")
 
 
 def cmd_sweep(args) -> int:
@@ -186,7 +190,7 @@ def cmd_fmu(args) -> int:
         if problems:
             raise export.FmuError(f"{path}: FMPy finds the exported FMU invalid: {problems[0]}")
         print(f"{path}: FMI 2.0 co-simulation, {len(export.parameters(config.load_calibration(args.ecus), args.variant))} "
-              f"parameters, valid (FMPy)")
+              f"parameters, valid (FMPy); its map: {export.map_path_of(path)}")
         return 0
     problems = export.validate(args.fmu)
     for problem in problems:
@@ -289,13 +293,26 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.python and jit.ENABLED:
         return _rerun_as_python()
     cal, opts, cycle, out = prepare_run(args)
+    from isg_hil.fmu.plant_fmu import open_plant_fmu
+
+    plant = open_plant_fmu(args.plant_fmu, args.fmu_map, opts.dt)
+    extra = {"plant": {"fmu": str(args.plant_fmu), "map": str(args.fmu_map),
+                       "outputs_not_given": plant.missing_outputs}} if plant is not None else {}
     bar, progress = _progress(args.quiet)
-    if bar is not None:
-        with bar:
-            result = sim.run(cycle, cal, opts, progress)
-    else:
-        result = sim.run(cycle, cal, opts)
-    summary = summary_of(result, cal, args.cycle, args.repeat, (args.t_from, args.t_to))
+    try:
+        if bar is not None:
+            with bar:
+                result = sim.run(cycle, cal, opts, progress, plant=plant)
+        else:
+            result = sim.run(cycle, cal, opts, plant=plant)
+    except sim.PlantStepError as exc:          # what ran is written, then the one line
+        write_run(out, summary_of(exc.result, cal, args.cycle, args.repeat, (args.t_from, args.t_to),
+                                  completed=False, **extra), exc.result.timeseries)
+        raise sim.SimulationError(f"{exc} (the run up to there is in {out})") from None
+    finally:
+        if plant is not None:
+            plant.close()
+    summary = summary_of(result, cal, args.cycle, args.repeat, (args.t_from, args.t_to), **extra)
     write_run(out, summary, result.timeseries)
     if args.quiet:
         print(out)

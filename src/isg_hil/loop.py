@@ -153,25 +153,43 @@ def record(p, s, k, v_target, log, rows):
 
 
 @compiled
+def controller_cycle(p, s, st, h, c, k, speed, gears, clutch_open, gear_change, script, band_low, band_high,
+                     log, rows):
+    """Controller cycle k of the closed loop without its plant steps: driver and status, HCU, the
+    plant-side ECUs' actuators, the run's figures and the log."""
+    v_d, v_ahead, v_behind, v_next = cycle_targets(p, speed, k)
+    scripted = script.shape[0] > 0
+    sense(p, s, st, v_d, v_ahead, v_behind, v_next, gears[k], clutch_open[k], gear_change[k],
+          script[k, 0] if scripted else math.nan, script[k, 1] if scripted else math.nan)
+    hcu_step(p, h, st, c)
+    actuate(p, s, st, c)
+    add_figures(s, k, speed[k], band_low, band_high)
+    if log.shape[0] > 0:
+        record(p, s, k, speed[k], log, rows)
+
+
+@compiled
 def run_cycles(params, states, statuses, hcus, commands, speed, gears, clutch_open, gear_change, script,
                k_from, k_to, band_low, band_high, log, rows):
     """Controller cycles k_from .. k_to - 1 of the closed loop (one-element record arrays)."""
     p, s, st, h, c = params[0], states[0], statuses[0], hcus[0], commands[0]
     last = speed.shape[0] - 1
-    logging = log.shape[0] > 0
-    scripted = script.shape[0] > 0
     for k in range(k_from, k_to):
-        v_d, v_ahead, v_behind, v_next = cycle_targets(p, speed, k)
-        sense(p, s, st, v_d, v_ahead, v_behind, v_next, gears[k], clutch_open[k], gear_change[k],
-              script[k, 0] if scripted else math.nan, script[k, 1] if scripted else math.nan)
-        hcu_step(p, h, st, c)
-        actuate(p, s, st, c)
-        add_figures(s, k, speed[k], band_low, band_high)
-        if logging:
-            record(p, s, k, speed[k], log, rows)
+        controller_cycle(p, s, st, h, c, k, speed, gears, clutch_open, gear_change, script, band_low, band_high,
+                         log, rows)
         if k < last:
             advance(p, s, p.steps)
         s.cycles_done = k + 1
+
+
+@compiled
+def cycle_without_plant(params, states, statuses, hcus, commands, speed, gears, clutch_open, gear_change, script,
+                        k, band_low, band_high, log, rows):
+    """Controller cycle k for a plant outside the compiled loop (an FMU): the caller steps the plant."""
+    p, s = params[0], states[0]
+    controller_cycle(p, s, statuses[0], hcus[0], commands[0], k, speed, gears, clutch_open, gear_change, script,
+                     band_low, band_high, log, rows)
+    s.cycles_done = k + 1
 
 
 @compiled

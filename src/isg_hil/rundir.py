@@ -94,6 +94,17 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
     return rows
 
 
+def _plant_rows(plant: dict | None) -> list[tuple[str, str]]:
+    """A plant FMU: which it was and which of the boundary's outputs it does not give (their
+    figures above are then zero, not measured)."""
+    if not plant:
+        return []
+    rows = [("plant", f"FMU {plant['fmu']}")]
+    if plant.get("outputs_not_given"):
+        rows.append(("not given by the plant FMU (shown as 0)", ", ".join(plant["outputs_not_given"])))
+    return rows
+
+
 def print_summary(out: Path, s: dict) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -115,6 +126,7 @@ def print_summary(out: Path, s: dict) -> None:
         ("fuel", f"{s['fuel']['grams']:.1f} g, {s['fuel']['l_per_100km']:.2f} L/100 km"),
         ("real-time factor", f"{s['realtime_factor']:.0f}x ({s['loop']} model)"),
         *_bus_rows(s.get("bus")),
+        *_plant_rows(s.get("plant")),
     ]:
         table.add_row(name, value)
     Console().print(table)

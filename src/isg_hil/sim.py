@@ -131,9 +131,10 @@ def log_arrays(n: int, opts: RunOptions) -> tuple[np.ndarray, np.ndarray]:
 
 def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
         progress: Callable[[float], None] | None = None, script: np.ndarray = NO_SCRIPT,
-        oracle: tuple[float, np.ndarray] | None = None) -> RunResult:
+        oracle: tuple[float, np.ndarray] | None = None, plant=None) -> RunResult:
     """Drive `cycle` closed loop; `script` holds scripted pedals per cycle (`driver.scripted`);
-    `oracle` = (step s, ISG torque per step) makes the HCU follow that torque (`hcu/oracle.py`)."""
+    `oracle` = (step s, ISG torque per step) makes the HCU follow that torque (`hcu/oracle.py`);
+    `plant` (an `fmu.plant_fmu.FmuPlant`) steps the plant instead of the compiled `advance`."""
     check_cycle_sampling(cycle, opts)
     check_options(opts)
     r = Records.of(cal, opts)
@@ -147,6 +148,8 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
     arrays = cycle_arrays(cycle)
     n = len(cycle.speed_m_s)
     log, rows = log_arrays(n, opts)
+    if plant is not None:
+        return _run_with_plant(cycle, opts, r, arrays, script, log, rows, plant, progress)
     # zero cycles: compiles (or loads from the disk cache) the loop before the clock starts
     loop.run_cycles(r.params, r.state, r.status, r.hcu, r.commands, *arrays, script, 0, 0, NO_BAND, NO_BAND, log, rows)
     started = time.perf_counter()
@@ -156,6 +159,38 @@ def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
         check_finite(r.state[0], opts.cycle_s)
         if progress is not None:
             progress(min(k + CHUNK_CYCLES, n - 1) / max(n - 1, 1))
+    return result_of(cycle, opts, r.state[0], log, rows, time.perf_counter() - started)
+
+
+class PlantStepError(SimulationError):
+    """The plant outside the compiled loop failed a step; `result` holds the run up to there."""
+
+    def __init__(self, message: str, result: "RunResult"):
+        super().__init__(message)
+        self.result = result
+
+
+def _run_with_plant(cycle, opts, r, arrays, script, log, rows, plant, progress) -> RunResult:
+    """The closed loop with the plant outside it: each controller cycle compiled
+    (`loop.cycle_without_plant`, the cycle `run_cycles` runs), then the cycle's plant steps by
+    `plant.advance` (one FMU doStep). A failed step ends the run with what it has."""
+    n = len(cycle.speed_m_s)
+    steps = int(r.params[0]["steps"])
+    plant.sync(r.state)                          # the FMU's initial state is the run's
+    started = time.perf_counter()
+    for k in range(n):
+        loop.cycle_without_plant(r.params, r.state, r.status, r.hcu, r.commands, *arrays, script, k,
+                                 NO_BAND, NO_BAND, log, rows)
+        if k < n - 1:
+            try:
+                plant.advance(r.state, steps)
+            except ValueError as exc:       # FmuError: one line, the run so far kept
+                raise PlantStepError(str(exc), result_of(cycle, opts, r.state[0], log, rows,
+                                                         time.perf_counter() - started)) from None
+        if k % CHUNK_CYCLES == 0:
+            check_finite(r.state[0], opts.cycle_s)
+            if progress is not None:
+                progress(k / max(n - 1, 1))
     return result_of(cycle, opts, r.state[0], log, rows, time.perf_counter() - started)
 
 

@@ -36,8 +36,23 @@ class FmuError(ValueError):
     """An FMU that cannot be built, read or used as asked (one-line message)."""
 
 
+def map_path_of(fmu: Path) -> Path:
+    """The map file written beside an exported FMU: `plant.fmu` -> `plant.map.toml`."""
+    return Path(fmu).with_suffix(".map.toml")
+
+
+def write_map(path: Path) -> Path:
+    """The map of our FMU onto the plant's boundary (the same names, SI units): `--fmu-map` for it."""
+    lines = ["# isg-hil fmu export: our plant's variables for the plant's boundary (isg-hil ... --plant-fmu "
+             "FMU --fmu-map THIS)", "[inputs]"]
+    lines += [f'{p.name} = "{p.name}"' for p in INPUTS]
+    lines += ["", "[outputs]"] + [f'{p.name} = "{p.name}"' for p in OUTPUTS]
+    Path(path).write_text("\n".join(lines) + "\n")
+    return Path(path)
+
+
 def export(out: Path, ecus: Path | None = None, variant: str = "torquesplit", dt: float = 0.001) -> Path:
-    """Build `out` (.fmu) and return it."""
+    """Build `out` (.fmu) and its map file beside it (`map_path_of`); returns the FMU's path."""
     try:
         from pythonfmu.builder import FmuBuilder
     except ImportError:
@@ -56,6 +71,7 @@ def export(out: Path, ecus: Path | None = None, variant: str = "torquesplit", dt
         built = FmuBuilder.build_FMU(script, dest=tmp / "build", project_files=[tmp / "ecus", tmp / "plant.json"])
         out.parent.mkdir(parents=True, exist_ok=True)
         _complete_model_description(Path(built), out, parameters(cal, variant))
+    write_map(map_path_of(out))
     return out
 
 

@@ -29,6 +29,7 @@ from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, p
 from isg_hil.run_inputs import hcu_knowledge, prepare_run
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
+from isg_hil.fmu.plant_fmu import open_plant_fmu
 from isg_hil.shell.faults import FaultInjector, FaultSchedule, parse_fault_spec
 from isg_hil.shell.hcu import BusLost, HcuNode
 from isg_hil.realtime.cpu import CpuClock
@@ -84,17 +85,23 @@ def _finish(args, plant: PlantProcess, result: sim.RunResult, out: Path, extra: 
     bus = {**plant.bus_summary(), "hcu_knowledge": str(args.hcu_knowledge), **extra}
     if plant.injector is not None:
         bus["faults"] = plant.injector.report()
+    more = {}
+    if plant.plant_fmu is not None:
+        more["plant"] = {"fmu": str(args.plant_fmu), "map": str(args.fmu_map),
+                         "outputs_not_given": plant.plant_fmu.missing_outputs}
     bus["safe_state_causes"] = explain_safe_states(bus["safe_state_events"], bus["bench_stalls"],
                                                    bus.get("relay_cpu_waits", []), bus.get("hcu_cpu_waits", []),
                                                    plant.opts.cycle_s, args.time_scale,
                                                    float(result.v.size) * plant.opts.cycle_s,
                                                    machine_freezes=bus.get("machine_freezes", []))
     summary = summary_of(result, plant.cal, args.cycle, args.repeat, (args.t_from, args.t_to),
-                         completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus)
+                         completed=result.v.size == len(plant.cycle.speed_m_s), bus=bus, **more)
     write_run(out, summary, result.timeseries)
     if args.mf4:
         _write_mf4(plant, out, result)
     print_summary(out, summary)
+    if plant.failure is not None:
+        raise ShellError(f"{plant.failure} (the run up to there and its trace are in {out})")
     if bus.get("loop") and not kept_time(bus["loop"]):
         _warn(f"the plant did not keep {args.time_scale:g}x on this machine: {missed_pct(bus['loop']):.0f} % of its "
               f"wakes came a plant step or more late (worst {bus['loop']['jitter_us_max'] / 1e3:.0f} ms); its timeouts "
@@ -135,6 +142,9 @@ def _plant_session(args, stack: ExitStack, port: int):
     faults = [parse_fault_spec(text) for text in args.fault]
     for scheduled in faults:
         scheduled.fault.check(contract)               # one line now, not at the fault's time
+    plant_fmu = open_plant_fmu(args.plant_fmu, args.fmu_map, opts.dt)     # before the bus: a bad FMU is one line
+    if plant_fmu is not None:
+        stack.callback(plant_fmu.close)
     stop = StopFlag().install()
     handle = bring_up_bus(stack, args.interface, args.channel, port, getattr(args, "hcu_via", "embedded"))
     bus = open_bus(handle.config)
@@ -148,6 +158,9 @@ def _plant_session(args, stack: ExitStack, port: int):
     if faults:
         plant.injector = FaultInjector(contract, args.time_scale)
         plant.on_cycle = FaultSchedule(plant.injector, faults).poll
+    if plant_fmu is not None:
+        plant.plant_fmu = plant_fmu
+        plant_fmu.sync(plant.records.state)           # the run starts from the FMU's state
     if not args.no_ui and sys.stdout.isatty():
         from isg_hil.shell.dashboard import Dashboard
 

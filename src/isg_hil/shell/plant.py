@@ -138,6 +138,8 @@ class PlantProcess:
         self.started_wall: float | None = None         # time.time() when the cycle started
         self.ended_wall: float | None = None           # time.time() when its loop ended
         self.injector = None                           # a shell.faults.FaultInjector, or None
+        self.plant_fmu = None                          # an fmu.plant_fmu.FmuPlant stepping instead of ours
+        self.failure: str | None = None                # why the run ended early (a failed FMU step)
         self.on_cycle = None                           # (t) -> None, once per controller cycle (bench control)
         self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
@@ -301,7 +303,14 @@ class PlantProcess:
         for k in range(n):
             if k > 0:                                  # the previous cycle's steps, actuators held
                 t_model = tb.perf()
-                loop.plant_steps(r.params, r.state, steps)
+                if self.plant_fmu is None:
+                    loop.plant_steps(r.params, r.state, steps)
+                else:
+                    try:
+                        self.plant_fmu.advance(r.state, steps)     # one doStep of the cycle's steps
+                    except ValueError as exc:                     # FmuError: the run so far is kept
+                        self.failure = str(exc)
+                        break
                 self.model_s += tb.perf() - t_model
             if self.stop:
                 break

@@ -36,6 +36,8 @@ class BenchParams:
     variant: str = "torquesplit"
     regen: str = "reg3"
     hcu_knowledge: str = "ours"     # what the driver assumes of the HCU under test (run_inputs.hcu_knowledge)
+    plant_fmu: Path | None = None   # an FMU as the plant (fmu.plant_fmu), with its map file
+    fmu_map: Path | None = None
 
 
 # --- the bench process -------------------------------------------------------------------------
@@ -87,9 +89,10 @@ def _bench_main(conn, params: BenchParams) -> None:
     from isg_hil.rundir import summary_of, write_run
     from isg_hil.shell.common import StopFlag
     from isg_hil.shell.plant import PlantProcess, RealtimeOptions
+    from isg_hil.fmu.plant_fmu import open_plant_fmu
     from isg_hil.shell.faults import FaultInjector
 
-    bus = trace = None
+    bus = trace = plant_fmu = None
     try:
         stop = StopFlag().install()
         contract = BusContract(params.dbc)
@@ -105,6 +108,10 @@ def _bench_main(conn, params: BenchParams) -> None:
         bench = PlantProcess(bus, params.bus_config, contract, cal, cycle, opts,
                              RealtimeOptions(time_scale=params.time_scale, hcu_wait_s=params.hcu_wait_s), trace, stop,
                              pedal_script(scenario.pedals, opts.cycle_s, len(cycle.speed_m_s)))
+        plant_fmu = open_plant_fmu(params.plant_fmu, params.fmu_map, opts.dt)
+        if plant_fmu is not None:
+            bench.plant_fmu = plant_fmu
+            plant_fmu.sync(bench.records.state)
         injector = FaultInjector(contract, params.time_scale)
         bench.injector = injector
         control = _Control(conn, bench, injector, scenario)
@@ -115,11 +122,15 @@ def _bench_main(conn, params: BenchParams) -> None:
                              bus={**bench.bus_summary(), "hcu_knowledge": params.hcu_knowledge},
                              faults=injector.report())
         write_run(params.out, summary, result.timeseries)
+        if bench.failure is not None:
+            raise RuntimeError(bench.failure)
         conn.send(("done", summary))
     except Exception as exc:  # everything goes back to the test as one line; the trace is closed below
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         conn.send(("error", first))
     finally:
+        if plant_fmu is not None:
+            plant_fmu.close()
         if trace is not None:
             trace.close()
         if bus is not None:

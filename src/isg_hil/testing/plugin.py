@@ -81,6 +81,9 @@ def pytest_addoption(parser):
     g.addoption("--time-scale", type=float, default=1.0, metavar="K",
                 help="run K times faster than wall time (1 for a real HCU; default 1)")
     g.addoption("--dbc", type=Path, default=None, help="bus contract (default dbc/isg_hybrid.dbc)")
+    g.addoption("--plant-fmu", type=Path, default=None, metavar="PATH.fmu",
+                help="an FMI 2.0 co-simulation FMU as the bench's plant (docs/fmu.md); needs --fmu-map")
+    g.addoption("--fmu-map", type=Path, default=None, metavar="MAP.toml", help="the FMU's variables for the plant's boundary")
     g.addoption("--ecus", type=Path, default=None, help="plant calibration directory (default ecus/)")
     g.addoption("--scenarios", type=Path, default=None, help="scenario file (default harness/scenarios.toml)")
     g.addoption("--requirements", type=Path, default=None,
@@ -195,11 +198,17 @@ def hil(pytestconfig):
     try:
         contract = BusContract(opt("dbc"))
         hcu_knowledge(config.load_calibration(opt("ecus")), opt("hcu_knowledge"))    # checked once, here
+        from isg_hil.fmu.plant_fmu import open_plant_fmu
+
+        checked = open_plant_fmu(opt("plant_fmu"), opt("fmu_map"), 0.001)         # checked once, here
+        if checked is not None:
+            checked.close()
         scenarios = load_scenarios(opt("scenarios") or _harness_file(pytestconfig, "scenarios.toml"))
         # an external HCU joins the embedded bus on its well-known port; ours get a free one
         handle = bring_up_bus(stack, opt("interface"), opt("channel"), embedded_port() if opt("hcu_external") else 0,
                               opt("hcu_via"))
-    except (ContractError, ScenarioError, BusSelectionError, ShellError, SimulationError, config.ConfigError) as exc:
+    except (ContractError, ScenarioError, BusSelectionError, ShellError, SimulationError, config.ConfigError,
+            ValueError) as exc:
         stack.close()
         pytest.exit(f"isg-hil harness: {exc}", returncode=4)
     session = HilSession(pytestconfig, handle.config, handle.environment, handle.where(), contract,
@@ -347,7 +356,8 @@ class HarnessBench:
         view = BusView(view_bus, hil.contract, scale)
         self.stack.callback(view.close)
         params = BenchParams(hil.bus_config, hil.option("dbc"), hil.option("ecus"), sc, scale, out,
-                             hcu_knowledge=hil.option("hcu_knowledge"))
+                             hcu_knowledge=hil.option("hcu_knowledge"), plant_fmu=hil.option("plant_fmu"),
+                             fmu_map=hil.option("fmu_map"))
         process = BenchProcess(params)
         self.stack.callback(process.stop)
         hcu = watch = starter = None
