@@ -382,3 +382,33 @@ def test_docs_list_every_dtc_and_did():
         assert f"`{d.monitor}`" in row and f"{int(d.debounce.fail_cycles)} / {int(d.debounce.pass_cycles)}" in row, row
     for did in dids.CODECS:
         assert f"| {did:04X} |" in text, f"docs/diagnostics.md has no row for DID {did:04X}"
+
+
+def test_stray_isotp_frames_are_dropped_and_counted():
+    """A consecutive frame without a first frame, a flow control while nothing is being sent and a
+    first frame cut short: dropped by can-isotp, counted by name, and the cycle goes on."""
+    sent = []
+
+    class Wire(can.BusABC):
+        def __init__(self, frames):
+            super().__init__(channel="stray")
+            self.queue = list(frames)
+
+        def _recv_internal(self, timeout):
+            return (self.queue.pop(0) if self.queue else None), False
+
+        def send(self, msg, timeout=None):
+            sent.append(msg)
+
+    rq = CONTRACT.diagnostics.request
+    frames = [can.Message(arbitration_id=rq, data=bytes([0x21, 1, 2, 3, 4, 5, 6, 7]), is_extended_id=False),
+              can.Message(arbitration_id=rq, data=bytes([0x30, 0, 0, 0, 0, 0, 0, 0]), is_extended_id=False),
+              can.Message(arbitration_id=rq, data=bytes([0x10]), is_extended_id=False)]
+    node = HcuNode(Wire(frames), CONTRACT, sim.Hcu(config.load_calibration(), sim.RunOptions()), 0.01)
+    node.diag = DiagnosticServer(CONTRACT, SETTINGS, None, node.send_diagnostic)
+    for _ in range(3):
+        node.step()
+    assert sum(node.diag.transport.errors.values()) >= 3, node.diag.transport.errors
+    assert node.cycles_since_start == 3 and not sent
+    assert "ISO-TP errors" in node.diag.report()
+    node.bus.shutdown()

@@ -399,7 +399,7 @@ def bench_diag(seconds: float, poll_hz: float = 10.0) -> dict:
     return figures
 
 
-def bench_fmu(steps: int) -> dict:
+def bench_fmu(steps: int, bus_seconds: float, bus_scale: float = 3.0) -> dict:
     """One 1 ms plant step through the exported FMU (FMPy's FMU2Slave: set 7 inputs, doStep, get 16
     outputs) against the same step of the native plant behind the same boundary (`PlantModel`)."""
     import tempfile
@@ -452,8 +452,37 @@ def bench_fmu(steps: int) -> dict:
         fmu_us = (time.perf_counter() - start) / steps * 1e6
         fmu.terminate()
         fmu.freeInstance()
-    return {"fmu_step_us": fmu_us, "fmu_native_step_us": native_us,
-            "fmu_note": f"one 1 ms plant step with inputs and outputs, {steps} steps; the bench at 1x needs 1000 per second"}
+    figures = {"fmu_step_us": fmu_us, "fmu_native_step_us": native_us}
+    figures.update(_bench_with_fmu_plant(bus_seconds, bus_scale))
+    figures["fmu_note"] = (f"one 1 ms plant step with inputs and outputs, {steps} steps; the bench with each plant: "
+                           f"isg-hil run NEDC 0-{bus_seconds:g} s at {bus_scale:g}x, our HCU")
+    return figures
+
+
+def _bench_with_fmu_plant(seconds: float, scale: float) -> dict:
+    """`isg-hil run` with our plant native and exported as an FMU (`--plant-fmu`): plant CPU per
+    simulated second, wakes a plant step or more late, peer timeouts."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    from isg_hil.fmu.export import export, map_path_of
+
+    figures = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu = export(Path(tmp) / "plant.fmu")
+        for name, extra in (("native", []), ("fmu", ["--plant-fmu", str(fmu), "--fmu-map", str(map_path_of(fmu))])):
+            out = Path(tmp) / name
+            subprocess.run([sys.executable, "-m", "isg_hil.cli", "run", "--no-ui", "--to", repr(seconds), "--time-scale",
+                            repr(scale), "--out", str(out), *extra], env={**os.environ, "ISG_HIL_HCU_MEMORY":
+                                                                        str(Path(tmp) / "memory.json")},
+                           capture_output=True, text=True, check=True)
+            bus = json.loads((out / "summary.json").read_text())["bus"]
+            figures[f"fmu_bus_{name}_cpu_plant"] = bus["cpu_per_sim_s"]["plant"]
+            figures[f"fmu_bus_{name}_missed_pct"] = 100.0 * bus["loop"]["deadline_misses"] / max(1, bus["loop"]["events"])
+            figures[f"fmu_bus_{name}_timeouts"] = bus["timeouts"]
+    return figures
 
 
 GROUPS = ("codec", "bus", "socketcand", "realtime", "roundtrip", "offline", "sweep", "bench", "diag", "fmu")
@@ -484,7 +513,7 @@ def run_all(quick: bool, only: str | None = None) -> dict:
     if "diag" in wanted:
         figures.update(bench_diag(15.0 if quick else 60.0))
     if "fmu" in wanted:
-        figures.update(bench_fmu(2000 if quick else 20000))
+        figures.update(bench_fmu(2000 if quick else 20000, 20.0 if quick else 120.0))
     return figures
 
 
@@ -520,6 +549,9 @@ ROWS = [
     ("UDS answer 0x22 (3 DIDs) p50 at 1x", "diag_answer_ms_p50", None, "ms"),
     ("UDS answer 0x22 (3 DIDs) p99 at 1x", "diag_answer_ms_p99", None, "ms"),
     ("plant step through the FMU (FMPy, 1 ms)", "fmu_step_us", "fmu_native_step_us", "us"),
+    ("bench with the FMU plant: plant CPU s per simulated s", "fmu_bus_fmu_cpu_plant", "fmu_bus_native_cpu_plant", ""),
+    ("bench with the FMU plant: wakes late by a step or more", "fmu_bus_fmu_missed_pct", "fmu_bus_native_missed_pct", "%"),
+    ("bench with the FMU plant: peer timeouts", "fmu_bus_fmu_timeouts", "fmu_bus_native_timeouts", ""),
 ]
 
 
