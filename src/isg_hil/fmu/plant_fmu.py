@@ -94,6 +94,7 @@ class FmuPlant:
         if missing:
             raise FmuError(f"{where}: [outputs] must map {', '.join(missing)} (the plant-side ECUs read them)")
         self.missing_outputs = [p.name for p in OUTPUTS if p.name not in {b.port.name for b in self.outputs}]
+        self.input_groups, self.output_groups = self._groups(self.inputs), self._groups(self.outputs)
         parameters = mapping.get("parameters", {})
         for name, value in parameters.items():
             if name not in self.variables:
@@ -157,26 +158,33 @@ class FmuPlant:
         else:
             self.fmu.setBoolean([ref], [bool(value)])
 
-    def _get(self, ref: int, kind: str):
-        if kind == "Real":
-            return self.fmu.getReal([ref])[0]
-        if kind in ("Integer", "Enumeration"):
-            return self.fmu.getInteger([ref])[0]
-        return self.fmu.getBoolean([ref])[0]
+    def _groups(self, bindings: list[Binding]) -> dict:
+        """Bindings by FMI type, so that each doStep makes one get or set call per type."""
+        groups = {}
+        for b in bindings:
+            kind = "Integer" if b.kind == "Enumeration" else b.kind
+            groups.setdefault(kind, []).append(b)
+        return {kind: ([b.reference for b in group], group) for kind, group in groups.items()}
 
     def sync(self, state) -> None:
         """The FMU's outputs into `state` (after its initialisation: the run starts from its state)."""
         s = state[0]
-        for b in self.outputs:
-            value = self._get(b.reference, b.kind)
-            s[b.port.field] = value * b.factor if b.port.kind == "Real" else value
+        get = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
+        for kind, (refs, group) in self.output_groups.items():
+            for b, value in zip(group, get[kind](refs)):
+                s[b.port.field] = value * b.factor if b.port.kind == "Real" else value
 
     def advance(self, state, steps: int) -> None:
         """`steps` plant steps: the actuators of `state` in, one doStep, the outputs into `state`."""
         s = state[0]
-        for b in self.inputs:
-            value = s[b.port.field]
-            self._set(b.reference, b.kind, value / b.factor if b.port.kind == "Real" else value)
+        for kind, (refs, group) in self.input_groups.items():
+            if kind == "Real":
+                self.fmu.setReal(refs, [float(s[b.port.field]) / b.factor if b.port.kind == "Real"
+                                        else float(s[b.port.field]) for b in group])
+            elif kind == "Integer":
+                self.fmu.setInteger(refs, [int(s[b.port.field]) for b in group])
+            else:
+                self.fmu.setBoolean(refs, [bool(s[b.port.field]) for b in group])
         h = steps * self.dt
         try:
             self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
