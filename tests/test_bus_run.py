@@ -98,9 +98,8 @@ def test_cantools_decodes_every_frame_and_every_message_appears(bus_run):
     names = {line.split(" :: ")[1].split("(")[0] for line in lines}
     contract = BusContract()
     cyclic = {m.name for m in contract.db.messages} - set(contract.diagnostic_names.values())
-    assert cyclic <= names
-    # the run reads the HCU's DTCs over UDS at its end (physical request and response, no functional one)
-    assert names - cyclic == {"HCU_DiagRequest", "HCU_DiagResponse"}
+    # every cyclic message; no tester spoke during the run (its DTCs are read after the plant's last step)
+    assert names == cyclic
 
 
 def test_median_periods_are_the_dbc_cycle_times_divided_by_the_time_scale(bus_run):
@@ -143,10 +142,13 @@ def start_hcu(env, scale):
 def test_killing_the_hcu_puts_the_plant_in_its_safe_state_and_a_new_hcu_recovers(tmp_path):
     env = {**os.environ, "ISG_HIL_EMBEDDED_PORT": str(50000 + os.getpid() % 10000)}
     scale = "8"
-    plant = subprocess.Popen(ISG_HIL + ["plant", "--cycle", "nedc", "--from", "0", "--to", "60", "--time-scale", scale,
+    plant = subprocess.Popen(ISG_HIL + ["plant", "--cycle", "nedc", "--from", "0", "--to", "90", "--time-scale", scale,
                                         "--out", str(tmp_path / "D"), "--no-ui"], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)                                   # the plant brings up the embedded bus
+    said = [plant.stderr.readline() for _ in range(1)]
+    while "plant on" not in said[-1] and said[-1] and len(said) < 20:     # "isg-hil: plant on ...": its bus is up
+        said.append(plant.stderr.readline())
+    assert "plant on" in said[-1], said
     first = start_hcu(env, scale)
     time.sleep(1.5)                                   # about 12 s of the cycle with the first HCU
     first.send_signal(signal.SIGKILL)

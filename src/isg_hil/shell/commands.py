@@ -16,8 +16,6 @@ from isg_hil import config, jit, sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.embedded import embedded_port, port_is_free
 from isg_hil.bus.selection import describe, open_bus
-from isg_hil.diag.ecu import DiagnosticServer
-from isg_hil.diag.memory_file import default_memory_path
 from isg_hil.bus.trace import TraceWriter, convert_trace, decode_frames, decode_to_csv, is_mf4, mf4_support, trace_stats
 from isg_hil.options import REGEN_MODES, VARIANTS, RunOptions
 from isg_hil.run_inputs import add_strategy_option, with_strategy
@@ -263,6 +261,8 @@ def cmd_hcu(args) -> int:
     opts = RunOptions(regen=args.regen, variant=args.variant)
     strategy = sim.Hcu(cal, opts)
     time_scale = hcu_time_scale(args.time_scale)
+    from isg_hil.diag.ecu import DiagnosticServer       # here: udsoncan and can-isotp load for the HCU only
+
     diag_settings = config.load_table(args.ecus, "hcu", "diagnostics", config.HcuDiagnostics)
     memory_path = fault_memory_path(args.fault_memory)
     bus, bus_config = join_bus(args.interface, args.channel)
@@ -296,6 +296,8 @@ def cmd_hcu(args) -> int:
 
 def fault_memory_path(given: str | None) -> Path | None:
     """--fault-memory PATH, 'none' (RAM only), else `$ISG_HIL_HCU_MEMORY` or the user's state directory."""
+    from isg_hil.diag.memory_file import default_memory_path
+
     if given is None:
         return default_memory_path()
     return None if given.lower() == "none" else Path(given)
