@@ -153,7 +153,11 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     passed = cases["test_command_periods_while_the_bench_freezes"]
     assert not list(passed.iter("failure")) and not list(passed.iter("error")), output[-3000:]
     properties = {p.get("name"): p.get("value") for p in passed.iter("property")}
-    assert properties.get("attempts") == "1" and "overran by" in properties.get("bench_overrun_passed", ""), properties
+    assert "overran by" in properties.get("bench_overrun_passed", ""), properties
+    # the pass stands at its attempt: an attempt is run again only after one that failed while the bench
+    # overran (the host can add such an attempt before the pass; each is listed in bench_overruns)
+    re_run = properties["bench_overruns"].split(" | ") if properties.get("bench_overruns") else []
+    assert properties.get("attempts") == str(1 + len(re_run)), properties
 
 
 def test_an_unmet_precondition_is_inconclusive_and_named(tmp_path):

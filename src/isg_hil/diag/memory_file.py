@@ -98,7 +98,7 @@ class MemoryFile:
         fd, tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".tmp", dir=directory)
         try:
             with os.fdopen(fd, "w") as f:
-                json.dump(snapshot, f, sort_keys=True)       # compact: the C encoder, 40 us for 24 DTCs
+                json.dump(snapshot, f, sort_keys=True)       # compact: json's C encoder, not its Python one
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, self.path)
