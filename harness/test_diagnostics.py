@@ -92,16 +92,23 @@ def test_corrupt_frames_set_the_invalid_data_dtc(bench, uds, requirements, messa
                                  f"kept arriving (corrupt, not missing): status 0x{lost:02X}")
 
 
-@pytest.mark.requirement("REQ-DIA-4", "0x14 clears the fault memory; a DTC returns only if its fault does")
-def test_clear_removes_a_dtc_until_the_fault_returns(bench, uds, requirements):
-    run = bench.start("steady_50")
+def bms_silent_until_confirmed(bench, uds, requirements, scenario: str):
+    """Start `scenario`, then silence BMS_Status for the latest confirmation time of its DTC and a
+    little more; the run and the DTC's code."""
+    run = bench.start(scenario)
     wait_answering(uds)
     run.sleep(1.0)
     d = requirements["diagnostics"]
     code, hi = d["lost_communication"]["BMS_Status"], d["lost_confirm_s"][1]
     with run.fault("drop", "BMS_Status"):
         run.sleep(hi + 0.05)
-    run.require(status(uds, code) & CONFIRMED, f"{code} confirmed after the BMS was silent for {hi + 0.05:g} s")
+    return run, code
+
+
+@pytest.mark.requirement("REQ-DIA-4", "0x14 clears the fault memory; a DTC returns only if its fault does")
+def test_clear_removes_a_dtc_until_the_fault_returns(bench, uds, requirements):
+    run, code = bms_silent_until_confirmed(bench, uds, requirements, "steady_50")
+    run.require(status(uds, code) & CONFIRMED, f"{code} confirmed after the BMS was silent")
     run.sleep(0.5)
     uds.clear()
     after = status(uds, code)
@@ -114,13 +121,7 @@ def test_clear_removes_a_dtc_until_the_fault_returns(bench, uds, requirements):
 
 @pytest.mark.requirement("REQ-DIA-5", "a confirmed DTC survives a killed HCU; the restart begins a new operation cycle")
 def test_a_confirmed_dtc_survives_a_restart(bench, uds, requirements):
-    run = bench.start("nedc_first_ece")
-    wait_answering(uds)
-    run.sleep(1.0)
-    d = requirements["diagnostics"]
-    code, hi = d["lost_communication"]["BMS_Status"], d["lost_confirm_s"][1]
-    with run.fault("drop", "BMS_Status"):
-        run.sleep(hi + 0.05)
+    run, code = bms_silent_until_confirmed(bench, uds, requirements, "nedc_first_ece")
     run.sleep(0.3)
     before = status(uds, code)
     run.require(before & CONFIRMED, f"{code} confirmed before the restart")

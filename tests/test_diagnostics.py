@@ -246,6 +246,20 @@ def test_read_dtc_lists_what_the_memory_holds():
     assert (len(supported) - 3) // 4 == len(m.table)
 
 
+class ListWire(can.BusABC):
+    """A bus whose receive side is a list of frames; what the node sends goes to `sent`."""
+
+    def __init__(self, frames, sent):
+        super().__init__(channel="list")
+        self.queue, self.sent = list(frames), sent
+
+    def _recv_internal(self, timeout):
+        return (self.queue.pop(0) if self.queue else None), False
+
+    def send(self, msg, timeout=None):
+        self.sent.append(msg)
+
+
 # --- the whole path: udsoncan tester -> can-isotp -> our HCU node ------------------------------
 class VirtualBench:
     """Our HCU node (waiting for peers, as a real HCU on a bench without a plant) on python-can's
@@ -348,19 +362,7 @@ def test_malformed_isotp_frames_and_payloads_never_stop_the_control_cycle(wire):
     random single-frame payloads) reach the HCU with its peers silent: every cycle completes, every
     answer is well-formed UDS, and what can-isotp drops is counted."""
     sent = []
-
-    class Wire(can.BusABC):
-        def __init__(self):
-            super().__init__(channel="fuzz")
-            self.queue = list(wire)
-
-        def _recv_internal(self, timeout):
-            return (self.queue.pop(0) if self.queue else None), False
-
-        def send(self, msg, timeout=None):
-            sent.append(msg)
-
-    node = HcuNode(Wire(), CONTRACT, sim.Hcu(config.load_calibration(), sim.RunOptions()), 0.01)
+    node = HcuNode(ListWire(wire, sent), CONTRACT, sim.Hcu(config.load_calibration(), sim.RunOptions()), 0.01)
     node.diag = DiagnosticServer(CONTRACT, SETTINGS, None, node.send_diagnostic)
     for _ in range(5):
         node.step()
@@ -388,23 +390,11 @@ def test_stray_isotp_frames_are_dropped_and_counted():
     """A consecutive frame without a first frame, a flow control while nothing is being sent and a
     first frame cut short: dropped by can-isotp, counted by name, and the cycle goes on."""
     sent = []
-
-    class Wire(can.BusABC):
-        def __init__(self, frames):
-            super().__init__(channel="stray")
-            self.queue = list(frames)
-
-        def _recv_internal(self, timeout):
-            return (self.queue.pop(0) if self.queue else None), False
-
-        def send(self, msg, timeout=None):
-            sent.append(msg)
-
     rq = CONTRACT.diagnostics.request
     frames = [can.Message(arbitration_id=rq, data=bytes([0x21, 1, 2, 3, 4, 5, 6, 7]), is_extended_id=False),
               can.Message(arbitration_id=rq, data=bytes([0x30, 0, 0, 0, 0, 0, 0, 0]), is_extended_id=False),
               can.Message(arbitration_id=rq, data=bytes([0x10]), is_extended_id=False)]
-    node = HcuNode(Wire(frames), CONTRACT, sim.Hcu(config.load_calibration(), sim.RunOptions()), 0.01)
+    node = HcuNode(ListWire(frames, sent), CONTRACT, sim.Hcu(config.load_calibration(), sim.RunOptions()), 0.01)
     node.diag = DiagnosticServer(CONTRACT, SETTINGS, None, node.send_diagnostic)
     for _ in range(3):
         node.step()

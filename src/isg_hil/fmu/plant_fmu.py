@@ -130,10 +130,9 @@ class FmuPlant:
             v = self.variables.get(variable)
             if v is None:
                 raise FmuError(f"{where}: [{section}] {name}: the FMU has no variable {variable!r}")
-            want = "input" if section == "inputs" else ("output", "local")
             if section == "inputs" and v.causality not in ("input", "parameter"):
                 raise FmuError(f"{where}: [inputs] {name}: {variable!r} is a {v.causality} of the FMU, not an input")
-            if section == "outputs" and v.causality not in want:
+            if section == "outputs" and v.causality not in ("output", "local"):
                 raise FmuError(f"{where}: [outputs] {name}: {variable!r} is a {v.causality} of the FMU, not an output")
             port = ports[name]
             factor = 1.0
