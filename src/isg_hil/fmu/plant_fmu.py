@@ -61,7 +61,8 @@ class Binding:
 
 
 class FmuPlant:
-    def __init__(self, fmu_path: Path | str, map_path: Path | str, dt: float):
+    def __init__(self, fmu_path: Path | str, map_path: Path | str, dt: float, instantiate: bool = True):
+        """`instantiate=False` checks the FMU's description and the map without loading its binary."""
         try:
             import fmpy
             from fmpy.fmi2 import FMU2Slave
@@ -101,8 +102,10 @@ class FmuPlant:
                 raise FmuError(f"{where}: [parameters] {name!r}: the FMU has no such variable")
             if not isinstance(value, (int, float, bool)):
                 raise FmuError(f"{where}: [parameters] {name!r}: expected a number or true/false, got {value!r}")
-        self._tmp = tempfile.mkdtemp(prefix="isg-hil-fmu-")
         self.fmu = None
+        if not instantiate:
+            return
+        self._tmp = tempfile.mkdtemp(prefix="isg-hil-fmu-")
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(self.path), unzipdir=self._tmp),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="plant")
         self.time = 0.0
@@ -217,12 +220,27 @@ def fmi_version(path: Path) -> str:
     return root.get("fmiVersion", "unknown")
 
 
-def open_plant_fmu(fmu_path: Path | None, map_path: Path | None, dt: float) -> FmuPlant | None:
-    """`--plant-fmu PATH --fmu-map MAP`: the FMU plant, or None for ours."""
+def check_plant_fmu(fmu_path: Path | None, map_path: Path | None) -> None:
+    """FmuError if `--plant-fmu PATH --fmu-map MAP` could not be opened, without loading the FMU's binary.
+
+    For a process that only checks and leaves the stepping to another: an FMU whose binary embeds an
+    interpreter (PythonFMU's do) may corrupt the heap of a Python host at its exit."""
+    if fmu_path is None and map_path is None:
+        return
+    _require_both(fmu_path, map_path)
+    FmuPlant(fmu_path, map_path, 0.001, instantiate=False)
+
+
+def _require_both(fmu_path: Path | None, map_path: Path | None) -> None:
     if fmu_path is None:
-        if map_path is not None:
-            raise FmuError("--fmu-map needs --plant-fmu (the FMU it maps)")
-        return None
+        raise FmuError("--fmu-map needs --plant-fmu (the FMU it maps)")
     if map_path is None:
         raise FmuError("--plant-fmu needs --fmu-map MAP.toml (which FMU variable is which port of the plant)")
+
+
+def open_plant_fmu(fmu_path: Path | None, map_path: Path | None, dt: float) -> FmuPlant | None:
+    """`--plant-fmu PATH --fmu-map MAP`: the FMU plant, or None for ours."""
+    if fmu_path is None and map_path is None:
+        return None
+    _require_both(fmu_path, map_path)
     return FmuPlant(fmu_path, map_path, dt)

@@ -198,11 +198,9 @@ def hil(pytestconfig):
     try:
         contract = BusContract(opt("dbc"))
         hcu_knowledge(config.load_calibration(opt("ecus")), opt("hcu_knowledge"))    # checked once, here
-        from isg_hil.fmu.plant_fmu import open_plant_fmu
+        from isg_hil.fmu.plant_fmu import check_plant_fmu
 
-        checked = open_plant_fmu(opt("plant_fmu"), opt("fmu_map"), 0.001)         # checked once, here
-        if checked is not None:
-            checked.close()
+        check_plant_fmu(opt("plant_fmu"), opt("fmu_map"))                           # checked once; each bench loads it
         scenarios = load_scenarios(opt("scenarios") or _harness_file(pytestconfig, "scenarios.toml"))
         # an external HCU joins the embedded bus on its well-known port; ours get a free one
         handle = bring_up_bus(stack, opt("interface"), opt("channel"), embedded_port() if opt("hcu_external") else 0,
