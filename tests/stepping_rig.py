@@ -10,6 +10,9 @@ phase of its own; `python tests/stepping_rig.py` records it anew with the curren
 behaviour is meant to change).
 
 No wall time is read anywhere: the time scale is 1, so simulated seconds are the world's seconds.
+The bus contract is the project's DBC with the send offsets the reference was recorded with (the
+status messages at 0, 1, ..., 9 ms of the cycle, in DBC order; `reference_contract`), whatever
+offsets the project's DBC sets.
 """
 
 from __future__ import annotations
@@ -38,6 +41,27 @@ FAULTS = [                             # (from_s, to_s, kind, message, options) 
     (33.0, 34.0, "bad_crc", "MCU_Status", {}),
     (50.0, None, "out_of_range", "TCU_Status", {"signal": "GearActual", "value": 6.0, "frames": 3}),
 ]
+
+
+REFERENCE_OFFSETS_MS = {"EMS_Status": 0, "EMS_Torque": 1, "MCU_Status": 2, "MCU_Limits": 3, "TCU_Status": 4,
+                        "BMS_Status": 5, "BMS_Limits": 6, "ESC_Status": 7, "APS_Status": 8, "GSL_Status": 9}
+
+
+def reference_contract():
+    """The project's DBC with the reference's send offsets (GenMsgStartDelayTime), as a BusContract."""
+    import tempfile
+
+    from isg_hil.bus.codec import BusContract, dbc_with_send_offsets, default_dbc
+
+    by_name = BusContract(None).by_name
+    text = dbc_with_send_offsets(default_dbc().read_text(),
+                                 {by_name[name].frame_id: ms for name, ms in REFERENCE_OFFSETS_MS.items()})
+    with tempfile.NamedTemporaryFile("w", suffix=".dbc", delete=False) as f:
+        f.write(text)
+    try:
+        return BusContract(f.name)
+    finally:
+        Path(f.name).unlink()
 
 
 class World:
@@ -166,14 +190,13 @@ def frame_of(arrival: float, frame_id: int, data: bytes) -> can.Message:
 def plant_inputs():
     """Calibration, options, cycle and bus contract of the reference run."""
     from isg_hil import config
-    from isg_hil.bus.codec import BusContract
     from isg_hil.cycles import load_cycle
     from isg_hil.options import RunOptions
 
     cal = config.load_calibration(None)
     opts = RunOptions()
     name, t_from, t_to = CYCLE
-    return cal, opts, load_cycle(name, opts.cycle_s, 1, t_from, t_to), BusContract(None)
+    return cal, opts, load_cycle(name, opts.cycle_s, 1, t_from, t_to), reference_contract()
 
 
 def fault_control(plant, injector):
@@ -199,12 +222,14 @@ def fault_control(plant, injector):
     return poll
 
 
-def build_plant(world: World, **realtime):
-    """The plant process in `world`, with the reference's fault schedule."""
+def build_plant(world: World, contract=None, **realtime):
+    """The plant process in `world`, with the reference's fault schedule (and its send offsets,
+    unless another `contract` is given)."""
     from isg_hil.shell.plant import PlantProcess, RealtimeOptions
     from isg_hil.shell.faults import FaultInjector
 
-    cal, opts, cycle, contract = plant_inputs()
+    cal, opts, cycle, reference = plant_inputs()
+    contract = reference if contract is None else contract
     plant = PlantProcess(PlantSideBus(world), {"interface": "sim", "channel": "sim"}, contract, cal, cycle, opts,
                          RealtimeOptions(time_scale=1.0, hcu_wait_s=5.0, priority=False, **realtime),
                          timebase=WorldTimebase(world))
@@ -234,12 +259,11 @@ def record_reference(run_plant) -> dict[str, np.ndarray]:
     """Run the plant (`run_plant(world) -> result`) in closed loop with our HCU in the world; the
     HCU's frames (the inputs) and the plant's output."""
     from isg_hil import config, sim
-    from isg_hil.bus.codec import BusContract
     from isg_hil.options import RunOptions
     from isg_hil.shell.hcu import HcuNode
 
     world = World()
-    contract = BusContract(None)
+    contract = reference_contract()
     hcu_bus = HcuSideBus(world, contract)
     node = HcuNode(hcu_bus, contract, sim.Hcu(config.load_calibration(None), RunOptions()), RunOptions().cycle_s)
     world.hcu = (node, HCU_PHASE_S)
@@ -263,8 +287,8 @@ def replay_world(reference) -> World:
     return world
 
 
-def run_in(world: World):
-    plant = build_plant(world)
+def run_in(world: World, contract=None):
+    plant = build_plant(world, contract)
     return plant, plant.run()
 
 

@@ -60,3 +60,40 @@ def test_it_wakes_only_for_events(runs):
     _, _, plant = runs
     stats = plant.clock.stats()
     assert stats.events < 0.95 * stats.steps
+
+
+def test_status_frames_leave_at_the_send_phases_of_the_dbc():
+    """With the project's DBC, each status message's frames leave at its GenMsgStartDelayTime in
+    the cycle (after the cycles of waiting for the HCU, which send each cycle's frames at its start,
+    and outside the injector's delays), and the plant wakes about twice per cycle, not ten times."""
+    from isg_hil.bus.codec import BusContract
+
+    contract = BusContract(None)
+    world = rig.replay_world(np.load(rig.REFERENCE))
+    plant, _ = rig.run_in(world, contract)
+    phases = {round(c.offset_s * 1000) for c in contract.status}
+    assert len(phases) >= 2, "the DBC sends its status messages at one phase only"
+    for codec in contract.status:
+        t = np.array([at for at, frame_id, _ in world.sent if frame_id == codec.frame_id and at > 0.05 and not 7.9 < at < 9.1])
+        phase_ms = np.round(t * 1000.0).astype(int) % 10           # the plant's 1 ms step grid
+        assert t.size > 100 and (phase_ms == round(codec.offset_s * 1000)).all(), (
+            f"{codec.name}: frames at {sorted(set(phase_ms))} ms into the cycle, DBC says {codec.offset_s * 1000:g}")
+    stats = plant.clock.stats()
+    assert stats.events < 0.35 * stats.steps
+
+
+def test_a_send_phase_the_plant_cannot_keep_is_one_line(tmp_path):
+    """GSL_Status (20 ms) at 10 ms into the cycle: inside its own cycle, but not inside the ECU's 10 ms."""
+    from isg_hil.bus.codec import BusContract, ContractError, dbc_with_send_offsets, default_dbc
+    from isg_hil.shell.common import ShellError
+
+    contract = BusContract(None)
+    late = tmp_path / "late.dbc"
+    late.write_text(dbc_with_send_offsets(default_dbc().read_text(), {contract.by_name["GSL_Status"].frame_id: 10}))
+    with pytest.raises(ShellError, match="GSL_Status: GenMsgStartDelayTime 10 ms is not a whole number of plant "
+                                         "steps .* below the ECU cycle"):
+        rig.build_plant(rig.World(), BusContract(late))
+    outside = tmp_path / "outside.dbc"
+    outside.write_text(dbc_with_send_offsets(default_dbc().read_text(), {contract.by_name["EMS_Status"].frame_id: 10}))
+    with pytest.raises(ContractError, match="EMS_Status: GenMsgStartDelayTime 10 ms is not inside its cycle of 10 ms"):
+        BusContract(outside)

@@ -5,7 +5,7 @@ Nothing about frames is written in Python a second time. A signal maps onto the 
 the signal's name in snake case (`IsgMotorLimit` -> `isg_motor_limit`), and the DBC unit says how to
 convert to the SI unit of that field (`rpm` -> rad/s, `%` -> fraction, ...). Every message has the
 E2E profile 2 layout: byte 0 a CRC-8 computed by `cantools.autosar`, bits 8..11 an alive counter;
-the message's data ID, cycle time and safe state are DBC attributes.
+the message's data ID, cycle time, send offset and safe state are DBC attributes.
 
 Frames are packed and unpacked here with integer shifts (every signal is an Intel integer signal,
 which the contract checks), each value scaled by its own cantools conversion object: cantools'
@@ -90,6 +90,8 @@ class MessageCodec:
         self.length: int = message.length
         self.sender: str = message.senders[0]
         self.cycle_s: float = message.cycle_time / 1000.0
+        # the phase of the cyclic transmission inside its cycle (Vector's GenMsgStartDelayTime, ms)
+        self.offset_s: float = float(_attribute(message, "GenMsgStartDelayTime") or 0) / 1000.0
         self.data_id: int = int(message.dbc.attributes["E2EDataID"].value)
         self.hold_last_on_timeout: bool = _attribute(message, "SafeStateOnTimeout") == "HoldLastValid"
         self.bindings = bindings
@@ -168,6 +170,16 @@ def _diagnostic_ids(path: Path, messages: list) -> DiagnosticIds | None:
                          functional[0].frame_id if functional else None)
 
 
+def dbc_with_send_offsets(text: str, offsets_ms: dict[int, int]) -> str:
+    """DBC text with these send offsets (frame ID -> GenMsgStartDelayTime in ms) in place of its own."""
+    text = re.sub(r'BA_ "GenMsgStartDelayTime" BO_ \d+ \d+;\n', "", text)
+    lines = "".join(f'BA_ "GenMsgStartDelayTime" BO_ {frame_id} {ms};\n' for frame_id, ms in offsets_ms.items())
+    anchor = 'BA_ "GenMsgCycleTime" BO_'
+    if 'BA_DEF_ BO_ "GenMsgStartDelayTime"' not in text or anchor not in text:
+        raise ContractError("the DBC defines no GenMsgStartDelayTime attribute or no cycle times")
+    return text.replace(anchor, lines + anchor, 1)
+
+
 def _intel_layout(signal) -> tuple:
     """(conversion, start bit, mask, sign bit or 0) of an Intel integer signal in a little-endian payload."""
     mask = (1 << signal.length) - 1
@@ -227,6 +239,10 @@ class BusContract:
             raise ContractError(f"{where}: no GenMsgCycleTime")
         if _attribute(message, "E2EDataID") is None:
             raise ContractError(f"{where}: no E2EDataID attribute")
+        offset = _attribute(message, "GenMsgStartDelayTime") or 0
+        if not 0 <= offset < message.cycle_time:
+            raise ContractError(f"{where}: GenMsgStartDelayTime {offset} ms is not inside its cycle of "
+                                f"{message.cycle_time} ms")
         by_name = {s.name: s for s in message.signals}
         crc, counter = by_name.get(f"{message.name}_CRC"), by_name.get(f"{message.name}_Counter")
         if crc is None or crc.start != 0 or crc.length != 8:

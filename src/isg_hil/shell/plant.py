@@ -2,8 +2,8 @@
 
 One loop thread does everything, on a drift-free step grid (`EventClock`: plant step n is due at
 t0 + n·dt/K in wall time, K = time scale), and it works only at events: the start of a controller
-cycle, a status frame due (each message at its DBC cycle time, at its own offset in the cycle, so
-the frames of one cycle do not all leave in the same plant step), a frame from the HCU, and a fault
+cycle, a status frame due (each message at its DBC cycle time and at its offset in the cycle, the
+DBC's GenMsgStartDelayTime), a frame from the HCU, and a fault
 of the injector that acts per step (delayed frames, a flood). Between events it sleeps in `select`
 on the bus's socket. At the start of controller cycle k it
 
@@ -48,7 +48,7 @@ from isg_hil.realtime import EventClock, SystemTimebase
 from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.loop import HeldCollector, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
-from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame
+from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame, send_frames
 from isg_hil.signals import VehicleStatus
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (README, "The bus")
@@ -116,11 +116,9 @@ class PlantProcess:
                 raise ShellError(f"{codec.name}: cycle time {codec.cycle_s * 1000:g} ms is not a multiple "
                                  f"of the ECU cycle {opts.cycle_s * 1000:g} ms")
             self.status_every.append(int(round(ratio)))
-        # each message has its own offset inside the cycle, as on a real bus, so the frames of one
-        # cycle do not all leave in the same plant step
         steps = int(self.records.params[0]["steps"])
         self.steps_per_cycle = steps
-        self.status_offset = [i % steps for i in range(len(self.status_codecs))]
+        self.status_offset = [self._offset_steps(codec) for codec in self.status_codecs]
         self.counters = [0] * len(self.status_codecs)
         self.ready: list[can.Message | None] = [None] * len(self.status_codecs)   # this cycle's status frames
         # per cycle k, (offset, status messages due) in step order, repeating every `len(self.due)` cycles
@@ -145,6 +143,16 @@ class PlantProcess:
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
         self.stalls = StallLog(opts.dt)
         sim.compile_plant_side(cal, opts, cycle, script)
+
+    def _offset_steps(self, codec) -> int:
+        """The plant step inside the ECU cycle at which `codec`'s frames leave (its DBC
+        GenMsgStartDelayTime): a whole number of plant steps, before the cycle's end."""
+        steps = codec.offset_s / self.opts.dt
+        if abs(steps - round(steps)) > 1e-6 or not 0 <= round(steps) < self.steps_per_cycle:
+            raise ShellError(f"{codec.name}: GenMsgStartDelayTime {codec.offset_s * 1000:g} ms is not a whole "
+                             f"number of plant steps ({self.opts.dt * 1000:g} ms) below the ECU cycle "
+                             f"({self.opts.cycle_s * 1000:g} ms)")
+        return int(round(steps))
 
     @property
     def state(self):
@@ -197,7 +205,7 @@ class PlantProcess:
 
     def send_status(self, messages) -> None:
         """Send the prepared frames of these status messages now, in this order."""
-        wall = self.timebase.wall()
+        wall, out = self.timebase.wall(), []
         for i in messages:
             codec = self.status_codecs[i]
             msg = self.ready[i]
@@ -206,17 +214,20 @@ class PlantProcess:
                 msg = self.injector.outgoing(msg, self.t)
                 if msg is None:
                     continue
-            self._send(msg)
+            out.append(msg)
             self.book.on_sent(codec.name, self.t)
             self.book.on_sent_wall(codec.name, wall, codec.cycle_s, self.realtime.time_scale)
+        self._send(out)
 
-    def _send(self, msg: can.Message) -> None:
+    def _send(self, msgs: list[can.Message]) -> None:
         try:
-            self.bus.send(msg)
+            send_frames(self.bus, msgs)
         except can.CanError as exc:
-            raise ShellError(f"cannot send 0x{msg.arbitration_id:03X} on {self.bus.channel_info}: {exc}") from None
+            ids = ", ".join(f"0x{m.arbitration_id:03X}" for m in msgs)
+            raise ShellError(f"cannot send {ids} on {self.bus.channel_info}: {exc}") from None
         if self.trace is not None:
-            self.trace.write(msg)
+            for msg in msgs:
+                self.trace.write(msg)
 
     def supervise_commands(self) -> bool:
         """Pick, per command message, the received or the safe values; True if all are valid."""
@@ -331,8 +342,9 @@ class PlantProcess:
                 if j in messages:
                     self.send_status(messages[j])
                 if injector is not None:
-                    for msg in injector.extra_frames(self.t, wall_dt, tb.wall()):
-                        self._send(msg)
+                    extra = injector.extra_frames(self.t, wall_dt, tb.wall())
+                    if extra:
+                        self._send(extra)
                     if injector.pause_due_s:
                         tb.sleep(injector.pause_due_s)
                         injector.pause_due_s = 0.0
