@@ -46,6 +46,23 @@ def test_a_burst_reaches_every_other_client_complete_and_in_order(embedded):
             bus.shutdown()
 
 
+def test_a_batch_arrives_as_the_same_frames_sent_one_by_one(embedded):
+    a, b = can.Bus(**embedded.config), can.Bus(**embedded.config)
+    try:
+        time.sleep(0.1)
+        frames = [can.Message(arbitration_id=0x0C0 + i, data=bytes([i] * (i % 9)), is_extended_id=False)
+                  for i in range(12)]
+        a.send(frames[0])
+        a.send_batch(frames[1:11])
+        a.send(frames[11])
+        got = drain(b, 12)
+        assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in frames]
+        assert b.recv(0.1) is None
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
 def test_flags_and_extended_ids_survive(embedded):
     a, b = can.Bus(**embedded.config), can.Bus(**embedded.config)
     try:

@@ -292,19 +292,30 @@ def bench_codec(repeats: int) -> dict:
 
 
 def bench_bench(seconds_1x: float, seconds_10x: float) -> dict:
-    """`isg-hil run` at 1x, at 10x and at 1x with a 100 us spin before each deadline: CPU per
-    simulated second of plant, HCU and relay, the model's own share, and how the bench kept time."""
+    """`isg-hil run` at 1x, at 10x, at 1x with a 100 us spin before each deadline, and at 1x with the
+    status frames sent at ten phases of the cycle (0, 1, ..., 9 ms: the baseline, one wake per plant
+    step but one) instead of the DBC's: CPU per simulated second of plant, HCU and relay, the model's
+    own share, and how the bench kept time."""
     import os
     import subprocess
     import sys
     import tempfile
 
+    from isg_hil.bus.codec import BusContract, dbc_with_send_offsets, default_dbc
+
+    contract = BusContract(None)
+    ten_phases = dbc_with_send_offsets(default_dbc().read_text(),
+                                       {c.frame_id: i % 10 for i, c in enumerate(contract.status)})
     figures = {}
-    for name, scale, seconds, spin_us in (("1x", 1.0, seconds_1x, 0), ("10x", 10.0, seconds_10x, 0),
-                                          ("1x_spin", 1.0, seconds_1x, 100)):
+    for name, scale, seconds, spin_us, dbc in (("1x", 1.0, seconds_1x, 0, None), ("10x", 10.0, seconds_10x, 0, None),
+                                               ("1x_spin", 1.0, seconds_1x, 100, None),
+                                               ("1x_ten_phases", 1.0, seconds_1x, 0, ten_phases)):
         with tempfile.TemporaryDirectory() as tmp:
             command = [sys.executable, "-m", "isg_hil.cli", "run", "--no-ui", "--cycle", "nedc", "--to", repr(seconds),
                        "--time-scale", repr(scale), "--out", tmp]
+            if dbc is not None:
+                (Path(tmp) / "ten_phases.dbc").write_text(dbc)
+                command += ["--dbc", str(Path(tmp) / "ten_phases.dbc")]
             subprocess.run(command, env={**os.environ, "ISG_HIL_SPIN_US": str(spin_us)}, capture_output=True,
                            text=True, check=True)
             bus = json.loads((Path(tmp) / "summary.json").read_text())["bus"]
@@ -316,7 +327,7 @@ def bench_bench(seconds_1x: float, seconds_10x: float) -> dict:
         figures[f"bench_{name}_period_error_ms_p99"] = max(m["p99"] for m in bus["status_period_error_ms"].values())
         figures[f"bench_{name}_wakes_per_sim_s"] = loop["events"] / seconds
     figures["bench_note"] = (f"isg-hil run, NEDC 0-{seconds_1x:g} s at 1x and 0-{seconds_10x:g} s at 10x, our HCU, "
-                             "embedded bus")
+                             "embedded bus; ten_phases: the status frames at 0..9 ms of the cycle")
     return figures
 
 
@@ -539,6 +550,10 @@ ROWS = [
     ("bench at 10x: HCU CPU s per simulated s", "bench_10x_cpu_hcu", "bench_10x_cpu_model", ""),
     ("bench at 10x: relay CPU s per simulated s", "bench_10x_cpu_relay", "bench_10x_cpu_model", ""),
     ("bench at 1x, 100 us spin: plant CPU s per simulated s", "bench_1x_spin_cpu_plant", "bench_1x_cpu_plant", ""),
+    ("bench at 1x, status at ten phases: plant CPU s per simulated s", "bench_1x_ten_phases_cpu_plant", "bench_1x_cpu_plant", ""),
+    ("bench at 1x, status at ten phases: relay CPU s per simulated s", "bench_1x_ten_phases_cpu_relay", "bench_1x_cpu_relay", ""),
+    ("plant wakes per simulated s at 1x", "bench_1x_wakes_per_sim_s", None, ""),
+    ("plant wakes per simulated s at 1x, status at ten phases", "bench_1x_ten_phases_wakes_per_sim_s", "bench_1x_wakes_per_sim_s", ""),
     ("status period error p99 at 1x", "bench_1x_period_error_ms_p99", None, "ms"),
     ("status period error p99 at 1x, 100 us spin", "bench_1x_spin_period_error_ms_p99", "bench_1x_period_error_ms_p99", "ms"),
     ("status period error p99 at 10x", "bench_10x_period_error_ms_p99", None, "ms"),

@@ -66,11 +66,14 @@ class RelayBus(can.BusABC):
         return self.sock.fileno()
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if msg.is_fd or len(msg.data) > 8:
-            raise can.CanOperationError("the embedded bus carries classic CAN frames (at most 8 bytes)")
-        flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
-                 | (FLAG_ERROR if msg.is_error_frame else 0))
-        record = RECORD.pack(time.time(), msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
+        self._write(_record(msg), timeout)
+
+    def send_batch(self, msgs, timeout: float | None = None) -> None:
+        """Send these frames in this order in one write: what one `send` each would put on the bus,
+        for one read of the relay and one wake of each receiver instead of one per frame."""
+        self._write(b"".join(_record(msg) for msg in msgs), timeout)
+
+    def _write(self, record: bytes, timeout: float | None) -> None:
         view = memoryview(record)
         deadline = None if timeout is None else time.monotonic() + timeout
         while view:
@@ -130,6 +133,14 @@ class RelayBus(can.BusABC):
             except OSError:
                 pass
         super().shutdown()
+
+
+def _record(msg: can.Message) -> bytes:
+    if msg.is_fd or len(msg.data) > 8:
+        raise can.CanOperationError("the embedded bus carries classic CAN frames (at most 8 bytes)")
+    flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
+             | (FLAG_ERROR if msg.is_error_frame else 0))
+    return RECORD.pack(time.time(), msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
 
 
 class RelayServer:

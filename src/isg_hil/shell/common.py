@@ -45,6 +45,17 @@ def frame(frame_id: int, payload: bytes, timestamp: float | None = None) -> can.
                        timestamp=time.time() if timestamp is None else timestamp)
 
 
+def send_frames(bus: can.BusABC, msgs: list[can.Message]) -> None:
+    """Send frames in order: in one write where the bus can (`send_batch` of the embedded bus), else
+    one `send` each (socketcan, socketcand, ...)."""
+    batch = getattr(bus, "send_batch", None)
+    if batch is not None and len(msgs) > 1:
+        batch(msgs)
+    else:
+        for msg in msgs:
+            bus.send(msg)
+
+
 def _percentiles_ms(counts_us: Counter, qs) -> list[float]:
     """Percentiles (nearest sample below) of periods counted per microsecond, in ms."""
     values, counts = zip(*sorted(counts_us.items()))

@@ -27,7 +27,7 @@ from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.realtime import EventClock
 from isg_hil.realtime.loop import HeldCollector, try_realtime_priority
-from isg_hil.shell.common import ShellError, StopFlag, frame
+from isg_hil.shell.common import ShellError, StopFlag, frame, send_frames
 from isg_hil.signals import IsgMode
 from isg_hil.sim import Hcu
 
@@ -122,13 +122,12 @@ class HcuNode:
         cmd = self.strategy.step(self.status)
         if isg_lost:
             cmd.isg_mode, cmd.isg_torque_request = IsgMode.OFF, 0.0
-        for codec in self.contract.commands:
-            msg = self.command_frame(codec, cmd)
-            try:
-                self.bus.send(msg)
-            except (can.CanError, OSError) as exc:
-                raise BusLost(f"cannot send {codec.name} on {self.bus.channel_info}: {exc}") from None
-            self.sent += 1
+        frames = [self.command_frame(codec, cmd) for codec in self.contract.commands]
+        try:
+            send_frames(self.bus, frames)
+        except (can.CanError, OSError) as exc:
+            raise BusLost(f"cannot send the command frames on {self.bus.channel_info}: {exc}") from None
+        self.sent += len(frames)
         self.cycles += 1
         self.last_cmd = cmd
         return isg_lost
