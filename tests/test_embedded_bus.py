@@ -63,6 +63,22 @@ def test_a_batch_arrives_as_the_same_frames_sent_one_by_one(embedded):
         b.shutdown()
 
 
+def test_a_filtered_client_receives_only_its_ids(embedded):
+    a = can.Bus(**embedded.config)
+    b = can.Bus(**embedded.config, can_filters=[{"can_id": 0x7EA, "can_mask": 0x7FF, "extended": False}])
+    try:
+        time.sleep(0.1)
+        a.send_batch([can.Message(arbitration_id=i, data=b"\x01", is_extended_id=False) for i in (0x100, 0x7EA, 0x7EB)]
+                     + [can.Message(arbitration_id=0x7EA, data=b"\x02", is_extended_id=True)])
+        a.send(can.Message(arbitration_id=0x7EA, data=b"\x03", is_extended_id=False))
+        got = drain(b, 2)
+        assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(0x7EA, b"\x01"), (0x7EA, b"\x03")]
+        assert b.recv(0.1) is None
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
 def test_flags_and_extended_ids_survive(embedded):
     a, b = can.Bus(**embedded.config), can.Bus(**embedded.config)
     try:

@@ -60,6 +60,7 @@ class RelayBus(can.BusABC):
         self.offset = 0
         self.channel_info = f"embedded bus {host}:{port}"
         self.closed = False
+        self.wanted = None                    # [(can_id, mask, extended or None)] of the filters, or all
         super().__init__(channel=channel, **kwargs)
 
     def fileno(self) -> int:
@@ -111,19 +112,32 @@ class RelayBus(can.BusABC):
             self.buffer += chunk
             return True
 
+    def _apply_filters(self, filters) -> None:
+        """python-can's filters, applied here to each record before a Message is made of it (a
+        tester that wants one ID of a busy bus then pays per frame a struct unpack, not a Message)."""
+        self.wanted = None if not filters else [(f["can_id"] & f["can_mask"], f["can_mask"], f.get("extended"))
+                                                for f in filters]
+
+    def _wanted(self, frame_id: int, flags: int) -> bool:
+        extended = bool(flags & FLAG_EXTENDED)
+        return any(frame_id & mask == can_id and (ext is None or ext == extended) for can_id, mask, ext in self.wanted)
+
     def _recv_internal(self, timeout: float | None):
         deadline = None if timeout is None else time.monotonic() + timeout
-        while len(self.buffer) - self.offset < RECORD_SIZE:
-            left = None if deadline is None else max(0.0, deadline - time.monotonic())
-            if not self._fill(left) and left is not None and time.monotonic() >= deadline:
-                return None, False
-        stamp, frame_id, flags, dlc, data = RECORD.unpack_from(self.buffer, self.offset)
-        self.offset += RECORD_SIZE
+        while True:
+            while len(self.buffer) - self.offset < RECORD_SIZE:
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                if not self._fill(left) and left is not None and time.monotonic() >= deadline:
+                    return None, True
+            stamp, frame_id, flags, dlc, data = RECORD.unpack_from(self.buffer, self.offset)
+            self.offset += RECORD_SIZE
+            if self.wanted is None or self._wanted(frame_id, flags):
+                break
         msg = can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
                           is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
                           dlc=dlc, data=data[:dlc] if not flags & FLAG_REMOTE else None,
                           check=False)
-        return msg, False
+        return msg, True
 
     def shutdown(self) -> None:
         if not self.closed:

@@ -47,7 +47,11 @@ class _Stack(isotp.CanStack):
 
 class UdsTester:
     def __init__(self, bus, ids: DiagnosticIds, request_timeout_s: float = 8.0):
+        """`bus` is the tester's own: it is filtered to the HCU's response ID (a tester on the
+        embedded bus otherwise handles every frame of the bus in its ISO-TP threads, and a read then
+        takes several HCU cycles at a high time scale)."""
         self.ids = ids
+        bus.set_filters([{"can_id": ids.response, "can_mask": 0x7FF, "extended": False}])
         self.stack = _Stack(bus, address=isotp.Address(isotp.AddressingMode.Normal_11bits, txid=ids.request,
                                                                rxid=ids.response), params=PARAMS)
         self.functional_stack = None
