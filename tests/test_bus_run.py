@@ -80,7 +80,8 @@ def test_run_uses_two_processes_and_writes_summary_and_trace(bus_run):
     assert bus["hcu_pid"] in seen_hcu and bus["hcu_pid"] != plant_pid     # visible as its own process
     assert bus["interface"] == "embedded" and bus["channel"].startswith("127.0.0.1:")
     assert bus["time_scale"] == SCALE and summary["completed"]
-    assert bus["loop"]["steps"] == 200_001 - 1 + 10                      # every plant step of 0..200 s ran
+    last_phase = max(round(c.offset_s / 0.001) for c in BusContract().status)
+    assert bus["loop"]["steps"] == 200_000 + last_phase + 1              # the step grid ran to the last cycle's last frame
     for key in ("e2e_errors", "timeouts", "safe_state_s", "hcu_cpu_waits", "relay_cpu_waits", "safe_state_causes"):
         assert key in bus
     memory = bus["memory"]["processes"]                                  # from the watcher process
