@@ -238,6 +238,23 @@ def build_plant(world: World, contract=None, **realtime):
     return plant
 
 
+# state fields added after the reference was recorded (the learning driver's, off in the reference):
+# the comparison packs the others in the recorded layout
+ADDED_STATE_FIELDS = ("learned_phi", "learned_phi_var", "learned_regen", "learned_regen_var", "seen_alpha",
+                      "seen_omega", "seen_coupled", "seen_switch", "seen_count", "learned_pedal_updates",
+                      "learned_regen_updates", "commands_valid")
+
+
+def _recorded_fields(state: np.ndarray) -> np.ndarray:
+    """The state record in the layout the reference was recorded with."""
+    kept = [name for name in state.dtype.names if name not in ADDED_STATE_FIELDS]
+    layout = np.dtype([(name, state.dtype.fields[name][0]) for name in kept], align=True)
+    packed = np.zeros(1, dtype=layout)
+    for name in kept:
+        packed[name] = state[name]
+    return packed
+
+
 def outputs(world: World, plant, result) -> dict[str, np.ndarray]:
     """What the comparison covers: every frame sent, the per-cycle log, the timeseries, the final
     state record and the frame statistics of the bus summary (all but wall-time figures)."""
@@ -251,7 +268,7 @@ def outputs(world: World, plant, result) -> dict[str, np.ndarray]:
             "sent_data": _bytes_array([s[2] for s in sent]),
             "sent_len": np.array([len(s[2]) for s in sent], dtype=np.uint8),
             "log": log, "timeseries": np.asarray(result.timeseries, dtype=float),
-            "state": np.frombuffer(plant.records.state.tobytes(), dtype=np.uint8),
+            "state": np.frombuffer(_recorded_fields(plant.records.state).tobytes(), dtype=np.uint8),
             "book": np.array(json.dumps(book, sort_keys=True))}
 
 

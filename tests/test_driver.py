@@ -15,25 +15,35 @@ from isg_hil.plant.vehicle import road_load
 
 
 @pytest.fixture
-def p(cal):
-    return sim.Records.of(cal, RunOptions()).params[0]
+def records(cal):
+    return sim.Records.of(cal, RunOptions())
 
 
-def test_pedal_map_inversion_round_trips(p):
+@pytest.fixture
+def p(records):
+    return records.params[0]
+
+
+@pytest.fixture
+def s(records):
+    return records.state[0]
+
+
+def test_pedal_map_inversion_round_trips(p, s):
     assert p["driver_common_knows_pedal_map"]
     for omega in (90.0, 200.0, 350.0, 600.0):
         for alpha in (0.08, 0.2, 0.45, 0.8):
-            assert known_pedal_travel(p, pedal_map(p, alpha, omega), omega) == pytest.approx(alpha, abs=1e-9)
+            assert known_pedal_travel(p, s, pedal_map(p, alpha, omega), omega) == pytest.approx(alpha, abs=1e-9)
 
 
-def test_thresholds_are_ordered_eq_46_to_48(p):
+def test_thresholds_are_ordered_eq_46_to_48(p, s):
     for v_d, gear in ((4.0, 1), (8.9, 2), (13.9, 3), (27.8, 5)):
-        v_pass, v1_reg, v_reg = thresholds(p, v_d, gear)
+        v_pass, v1_reg, v_reg = thresholds(p, s, v_d, gear)
         assert v_reg < v1_reg < v_pass < 0.0
 
 
-def test_declutched_thresholds_are_road_load_only(p):
-    v_pass, v1_reg, v_reg = thresholds(p, 10.0, 0)
+def test_declutched_thresholds_are_road_load_only(p, s):
+    v_pass, v1_reg, v_reg = thresholds(p, s, 10.0, 0)
     assert v_pass == v1_reg == v_reg == pytest.approx(-road_load(p, 10.0) / p["m_star"][0])
 
 

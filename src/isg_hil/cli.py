@@ -21,7 +21,7 @@ from isg_hil.bus.trace import TraceError
 from isg_hil.cycles import CYCLES, CycleError
 from isg_hil.options import DRIVERS, REGEN_MODES, VARIANTS, SimulationError
 from isg_hil.plot import PlotError, plot_run
-from isg_hil.run_inputs import add_strategy_option, prepare_run
+from isg_hil.run_inputs import add_strategy_option, hcu_knowledge, prepare_run, write_learned_hcu
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell import diagnose
@@ -216,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print only the run directory")
     p.add_argument("--python", action="store_true",
                    help="run the model as plain Python (the same code, numba's NUMBA_DISABLE_JIT=1; about 100x slower)")
+    p.add_argument("--hcu-knowledge", default="ours", metavar="ours|learn",
+                   help="what the driver knows of the HCU's pedal map and regeneration (eq. 44-48): ours (default) or "
+                        "learn (learned while driving, from the linear pedal; writes OUT/learned_hcu.toml)")
 
     p = sub.add_parser("plot", help="draw the figures of a run directory or of a trace")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR_OR_TRACE")
@@ -293,6 +296,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.python and jit.ENABLED:
         return _rerun_as_python()
     cal, opts, cycle, out = prepare_run(args)
+    cal = hcu_knowledge(cal, args.hcu_knowledge, offline=True)
     from isg_hil.fmu.plant_fmu import open_plant_fmu
 
     plant = open_plant_fmu(args.plant_fmu, args.fmu_map, opts.dt)
@@ -312,6 +316,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     finally:
         if plant is not None:
             plant.close()
+    if cal.driver.learn.enabled:
+        write_learned_hcu(out, cal, result.state, f"offline, {args.cycle}")
+        extra["hcu_knowledge"] = "learn"
     summary = summary_of(result, cal, args.cycle, args.repeat, (args.t_from, args.t_to), **extra)
     write_run(out, summary, result.timeseries)
     if args.quiet:

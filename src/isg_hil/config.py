@@ -214,10 +214,28 @@ class DriverCommon:
 
 
 @dataclass(frozen=True)
+class DriverLearn:
+    """`[learn]` of driver.toml: the bench's driver learning the HCU's pedal map and regeneration
+    (`driver/learning.py`), used when `enabled` (`--hcu-knowledge learn`)."""
+
+    enabled: bool = field(metadata={"bool": True})
+    alpha: list = _list(0, 1, min_len=3, increasing=True)
+    speed_rpm: list = _list(300, 10000, increasing=True)
+    regen_speed_rpm: list = _list(300, 10000, increasing=True)
+    forgetting: float = _num(0.9, 1)
+    share_prior_sd: float = _num(0.001, 1)
+    share_noise_sd: float = _num(0.001, 1)
+    regen_prior_sd_Nm: float = _num(0.1, 500)
+    regen_noise_sd_Nm: float = _num(0.1, 500)
+    steady_pedal_step: float = _num(0.0001, 0.2)
+
+
+@dataclass(frozen=True)
 class Driver:
     conventional_pi: ConventionalPi = None  # type: ignore[assignment]
     lookahead: Lookahead = None  # type: ignore[assignment]
     common: DriverCommon = None  # type: ignore[assignment]
+    learn: DriverLearn = None  # type: ignore[assignment]
 
 
 @dataclass(frozen=True)
@@ -405,6 +423,9 @@ def _check_consistency(cal: Calibration, ecus_dir: Path) -> None:
             fail("hcu", f"pedal.map_phi[{i}]", "must have one value per map_alpha")
         if any(b < a for a, b in zip(row, row[1:])):
             fail("hcu", f"pedal.map_phi[{i}]", "must not decrease with pedal travel")
+    learn = cal.driver.learn
+    if learn.alpha[0] != 0.0 or learn.alpha[-1] != 1.0:
+        fail("driver", "learn.alpha", "must run from 0 to 1 (the whole pedal travel)")
     regen = cal.hcu.regen
     for key in ("phase1_Nm", "phase2_Nm"):
         if len(getattr(regen, key)) != len(regen.speed_rpm):

@@ -23,6 +23,7 @@ import math
 
 from isg_hil.driver.base import derive_driver, pedal_lag, pedal_state_index, perceive
 from isg_hil.driver.conventional import pi_step
+from isg_hil.driver.learning import learn_hcu
 from isg_hil.driver.rule_based import lookahead_step, lookahead_target
 from isg_hil.hcu.regen import derive_regen
 from isg_hil.hcu.strategy import hcu_step
@@ -163,6 +164,7 @@ def controller_cycle(p, s, st, h, c, k, speed, gears, clutch_open, gear_change, 
           script[k, 0] if scripted else math.nan, script[k, 1] if scripted else math.nan)
     hcu_step(p, h, st, c)
     actuate(p, s, st, c)
+    learn_hcu(p, s, st, c)
     add_figures(s, k, speed[k], band_low, band_high)
     if log.shape[0] > 0:
         record(p, s, k, speed[k], log, rows)
@@ -202,6 +204,7 @@ def plant_side_cycle(params, states, statuses, commands, k, speed, gears, clutch
     sense(p, s, st, v_d, v_ahead, v_behind, v_next, gears[k], clutch_open[k], gear_change[k],
           script[k, 0] if scripted else math.nan, script[k, 1] if scripted else math.nan)
     actuate(p, s, st, c)
+    learn_hcu(p, s, st, c)
     add_figures(s, k, speed[k], band_low, band_high)
     if log.shape[0] > 0:
         record(p, s, k, speed[k], log, rows)

@@ -32,6 +32,7 @@ MAX_ROWS = 16            # rows and columns of a 2-D map (the pedal map's speeds
 MAX_GEARS = 8
 MAX_HISTORY = 1024       # controller cycles of the look-ahead driver's past speeds (t_ad / cycle + 1)
 MAX_DELAY = 1024         # controller cycles of the driver's perception dead time + 1
+SEEN = 4                 # cycles of the pedal and engine speed a learning driver remembers (answer delay + 2)
 MAX_ORACLE = 4096        # steps of an oracle HCU's torque table (a WLTC at 1 s)
 ELINE_POINTS = 60        # speeds at which the E-line is derived
 
@@ -69,6 +70,9 @@ OPTION_FIELDS = [
     ("driver", "i8"), ("regen", "i8"),                       # DriverModel, RegenMode
     ("has_isg", "b1"), ("stop_start", "b1"), ("torque_split", "b1"),
     ("soc_initial", "f8"),
+    # controller cycles between the status the HCU answered and the cycle its commands are applied
+    # (0 offline, 1 on the bus): whose pedal a learning driver pairs with the HCU's answer
+    ("answer_delay", "i8"),
     # the oracle HCU's ISG torque over time (`sim.run(oracle=...)`, the DP's replay): n = 0 is off
     ("oracle_n", "i8"), ("oracle_step_s", "f8"), ("oracle_isg", "f8", (MAX_ORACLE,)),
 ]
@@ -124,6 +128,16 @@ STATE = np.dtype(
     + [("history", "f8", (MAX_HISTORY,)), ("delayed", "f8", (MAX_DELAY,))]
     + _scalars("i8", "gear_select")
     + _scalars("b1", "clutch_open")
+    # what the driver learns of the HCU (`driver/learning.py`): the pedal map on the learn grid,
+    # [speed row, travel], and the phase 1/2 regeneration torques, each value with its variance;
+    # the last cycles' pedal, engine speed and brake switch as the HCU saw them; the HCU's commands
+    # valid (not the ECUs' safe substitutes) this cycle
+    + [("learned_phi", "f8", (MAX_ROWS, MAX_ROWS)), ("learned_phi_var", "f8", (MAX_ROWS, MAX_ROWS)),
+       ("learned_regen", "f8", (2, MAX_POINTS)), ("learned_regen_var", "f8", (2, MAX_POINTS)),
+       ("seen_alpha", "f8", (SEEN,)), ("seen_omega", "f8", (SEEN,)), ("seen_coupled", "i8", (SEEN,)),
+       ("seen_switch", "i8", (SEEN,))]
+    + _scalars("i8", "seen_count learned_pedal_updates learned_regen_updates")
+    + _scalars("b1", "commands_valid")
     # EMS, MCU, TCU, BMS
     + _scalars("i8", "engine_state stalls gear clutch_state")
     + _scalars("f8", "idle_integral combustion_torque brake_torque fuel_rate fuel_per_joule isg_torque")
@@ -145,6 +159,9 @@ def unsupported(cal: config.Calibration, opts: RunOptions) -> str | None:
         return f"a look-ahead time above {(MAX_HISTORY - 1) * opts.cycle_s:g} s"
     if int(round(common.reaction_delay_s / opts.cycle_s)) + 1 > MAX_DELAY:
         return f"a reaction delay above {(MAX_DELAY - 1) * opts.cycle_s:g} s"
+    learn = cal.driver.learn
+    if max(len(learn.alpha), len(learn.speed_rpm)) > MAX_ROWS:
+        return f"a learned pedal map larger than {MAX_ROWS} x {MAX_ROWS} (driver.learn.alpha, speed_rpm)"
     for name, dtype, key, kind in CALIBRATION_FIELDS + ENGINE_FIELDS:
         if kind in ("list", "matrix"):
             sources = ([cal.ems.engine_1300, cal.ems.engine_1600] if key.startswith("engine.")
@@ -283,6 +300,13 @@ def initial_state(params: np.ndarray) -> np.ndarray:
     s["clutch_demand"], s["clutch_state"] = p["tcu_clutch_torque_max_Nm"], ClutchState.LOCKED
     s["bms_voltage"] = p["bms_voltage_nominal_V"] + p["bms_voltage_per_soc_V"] * (s["soc"] - p["bms_soc_initial"])
     s["pedal_class"] = -1
+    s["commands_valid"] = True
+    # the learning driver's prior: the paper's linear pedal (eq. 45), no regeneration
+    na, ns = p["driver_learn_alpha_n"], p["driver_learn_speed_rad_s_n"]
+    for i in range(ns):
+        s["learned_phi"][i, :na] = p["driver_learn_alpha"][:na]
+    s["learned_phi_var"][:ns, :na] = p["driver_learn_share_prior_sd"] ** 2
+    s["learned_regen_var"][:, :p["driver_learn_regen_speed_rad_s_n"]] = p["driver_learn_regen_prior_sd_Nm"] ** 2
     return state
 
 

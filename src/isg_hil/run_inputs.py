@@ -45,18 +45,29 @@ HCU_KNOWLEDGE_KEYS = {"pedal": ("linear", "map_alpha", "map_speed_rpm", "map_phi
                       "regen": ("speed_rpm", "phase1_Nm", "phase2_Nm")}
 
 
-def hcu_knowledge(cal: config.Calibration, spec: str | Path | None) -> config.Calibration:
+LEARNED_FILE = "learned_hcu.toml"
+
+
+def hcu_knowledge(cal: config.Calibration, spec: str | Path | None, offline: bool = False) -> config.Calibration:
     """The calibration the plant process's driver uses, given what it is told of the HCU under test.
 
     The look-ahead driver's feed-forward pedal travel and its thresholds (eq. 44-48) depend on the
     HCU's pedal map and its phase-1/2 regeneration torques. `spec`: `ours` (None; ecus/hcu.toml),
+    `learn` (learned while driving, `driver/learning.py`, from the linear start below),
     `linear` (nothing known: the paper's eq. 45, alpha = share of the full torque, and no
     regeneration assumed), or a TOML file with `[pedal]` (`linear = true`, or `map_alpha`,
     `map_speed_rpm`, `map_phi` as in hcu.toml) and/or `[regen]` (`speed_rpm`, `phase1_Nm`,
-    `phase2_Nm`). Only the plant process reads these fields; the HCU under test plans with its own.
+    `phase2_Nm`), e.g. a run's learned_hcu.toml. Only the plant process reads these fields; the HCU
+    under test plans with its own. Offline (`offline`) the HCU is ours and reads the same fields,
+    so only ours and learn are possible there.
     """
     if spec is None or str(spec) == "ours":
         return cal
+    if str(spec) == "learn":
+        return config.with_overrides(cal, {"driver.learn.enabled": True}, "--hcu-knowledge learn")
+    if offline:
+        raise sim.SimulationError(f"--hcu-knowledge {spec}: offline the HCU is ours, so its driver knows it (ours) "
+                                  "or learns it (learn)")
     if str(spec) == "linear":
         zero = [0.0] * len(cal.hcu.regen.speed_rpm)
         return config.with_overrides(cal, {"driver.common.knows_pedal_map": False, "hcu.regen.phase1_Nm": zero,
@@ -81,3 +92,30 @@ def hcu_knowledge(cal: config.Calibration, spec: str | Path | None) -> config.Ca
         return config.with_overrides(cal, overrides, str(path))
     except config.ConfigError as exc:
         raise sim.SimulationError(str(exc)) from None
+
+
+def learned_hcu(cal: config.Calibration, state) -> dict:
+    """What a learning driver has learned (the plant side's state record), as an HCU description:
+    the tables `hcu_knowledge` reads from a file, on the learn grid of driver.toml [learn]."""
+    learn = cal.driver.learn
+    na, ns, nr = len(learn.alpha), len(learn.speed_rpm), len(learn.regen_speed_rpm)
+    phi = state["learned_phi"]
+    regen = state["learned_regen"]
+    return {"pedal": {"map_alpha": list(learn.alpha), "map_speed_rpm": list(learn.speed_rpm),
+                      "map_phi": [[round(float(x), 5) for x in phi[i, :na]] for i in range(ns)]},
+            "regen": {"speed_rpm": list(learn.regen_speed_rpm),
+                      "phase1_Nm": [round(float(x), 3) for x in regen[0, :nr]],
+                      "phase2_Nm": [round(float(x), 3) for x in regen[1, :nr]]}}
+
+
+def write_learned_hcu(out: Path, cal: config.Calibration, state, source: str) -> Path:
+    """OUT/learned_hcu.toml: the learned tables, which `--hcu-knowledge FILE` reads back."""
+    import tomli_w
+
+    counts = (f"# {int(state['learned_pedal_updates'])} pedal-map and {int(state['learned_regen_updates'])} "
+              "regeneration observations")
+    header = (f"# The HCU as the bench's driver learned it ({source}; isg-hil driver/learning.py).\n{counts}\n"
+              "# Start a run from it with --hcu-knowledge FILE. Shares of T_ice^max + T_isg^max (eq. 44), N m.\n\n")
+    path = out / LEARNED_FILE
+    path.write_text(header + tomli_w.dumps(learned_hcu(cal, state)))
+    return path

@@ -57,6 +57,7 @@ class RunResult:
     stalls: int = 0
     regen_effective: str = "off"
     loop: str = jit.LOOP            # "compiled" or "python": what ran the model
+    state: object = None            # the plant side's state record at the end (`records.STATE`)
 
 
 def check_cycle_sampling(cycle: DriveCycle, opts: RunOptions) -> None:
@@ -120,7 +121,7 @@ def result_of(cycle: DriveCycle, opts: RunOptions, s, log: np.ndarray, rows: np.
                      log[:, 2].copy(), log[:, 3].copy(), log[:, 4].astype(bool), log[:, 5] * 1000.0,
                      log[:, 6].copy(), timeseries_of(rows), {key: float(s[f]) for key, f in ENERGY_FIELDS.items()},
                      float(s["fuel_kg"]), float(s["distance_m"]), wall_s, int(s["stalls"]),
-                     VARIANTS[opts.variant].effective_regen(opts.regen))
+                     VARIANTS[opts.variant].effective_regen(opts.regen), state=s)
 
 
 def log_arrays(n: int, opts: RunOptions) -> tuple[np.ndarray, np.ndarray]:

@@ -156,7 +156,7 @@ def lookahead_step(p, s, v, v_d, v_ahead, v_behind, v_next, gear_select, clutch_
     if gear == 0 and v_ad < 0.0:
         s.base_state = H3                                  # declutched deceleration: only the brake acts
     else:
-        v_pass, v1_reg, v_reg = thresholds(p, v_d, gear)
+        v_pass, v1_reg, v_reg = thresholds(p, s, v_d, gear)
         s.base_state = next_base_state(p, s, v_ad, v_pass, v1_reg, v_reg)
     correction = late_or_early(p, s, v, v_d, v_ahead, v_behind) if v_ad < 0.0 else 0
     state = H1 if correction == -1 and s.base_state != H1 else min(s.base_state + max(correction, 0), H3)
@@ -165,7 +165,7 @@ def lookahead_step(p, s, v, v_d, v_ahead, v_behind, v_next, gear_select, clutch_
         # eq. 45 with omega = r_v v_d: the control force over the maximum tractive force
         r_v = p.speed_ratio[gear]
         omega = r_v * v_d
-        alpha = known_pedal_travel(p, force / (r_v * known_max_torque(p, omega)), omega)
+        alpha = known_pedal_travel(p, s, force / (r_v * known_max_torque(p, omega)), omega)
         s.alpha, s.beta = min(max(alpha, zero_plus), 1.0), 0.0
     elif state == H1 or state == H21:
         s.alpha, s.beta = zero_plus, 0.0
@@ -175,7 +175,7 @@ def lookahead_step(p, s, v, v_d, v_ahead, v_behind, v_next, gear_select, clutch_
         # beta from eq. 52: P_ctr = [T_reg^2 + T_ice^min] omega - F_brk^max beta v, omega = r_v v_d
         # (eq. 53 as printed writes the powertrain term with the torques as magnitudes)
         r_v = p.speed_ratio[gear]
-        beta = (powertrain_braking(p, r_v * v_d, 2) * r_v - force) / p.vehicle_brake_force_max_N
+        beta = (powertrain_braking(p, s, r_v * v_d, 2) * r_v - force) / p.vehicle_brake_force_max_N
         s.alpha, s.beta = 0.0, min(max(beta, p.driver_common_beta_zero_plus), 1.0)
     if state == H1 or state == H3:
         s.integral += (v_d - v) * p.cycle_s

@@ -98,6 +98,7 @@ class PlantProcess:
         self.trace = trace
         self.stop = stop if stop is not None else StopFlag()
         self.records = sim.Records.of(cal, opts)
+        self.records.params[0]["answer_delay"] = 1     # commands applied at k answer the status of k - 1 (or older)
         self.script = script                           # scripted pedals per cycle (`driver.scripted`)
         self.status = VehicleStatus()                  # what the status frames carry this cycle
         self._command_values = operator.attrgetter(*self.records.commands.dtype.names)
@@ -367,6 +368,7 @@ class PlantProcess:
         if injector is not None:
             s["bms_fault_open"] = injector.contactor_open > 0
         r.commands[0] = self._command_values(self.cmd)
+        s["commands_valid"] = not self.in_safe_state   # a learning driver learns only from the HCU's own commands
         t_model = self.timebase.perf()
         loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
                               gear_change, self.script, sim.NO_BAND, sim.NO_BAND, log, rows)

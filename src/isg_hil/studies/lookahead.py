@@ -168,7 +168,8 @@ def target_switches(cycle_name: str, regen: str = "reg3", ecus=None, sample_s: f
     from isg_hil.sim import Records
 
     cycle = load_cycle(cycle_name, 0.01)
-    p = Records.of(config.load_calibration(ecus), RunOptions(regen=regen)).params[0]
+    records = Records.of(config.load_calibration(ecus), RunOptions(regen=regen))
+    p, s = records.params[0], records.state[0]
     every = int(round(sample_s / cycle.dt))
     v, gear, declutched, shifting = cycle.speed_m_s, cycle.gear, cycle.clutch_open, cycle.gear_change
     classes, last = [], 2
@@ -178,7 +179,7 @@ def target_switches(cycle_name: str, regen: str = "reg3", ecus=None, sample_s: f
             if v[k] <= 0.0 and accel <= 0.0:
                 last = 2                                   # standstill: the brake is held
             else:
-                v_pass, v1_reg, _ = thresholds(p, v[k], 0 if declutched[k] else int(gear[k]))
+                v_pass, v1_reg, _ = thresholds(p, s, v[k], 0 if declutched[k] else int(gear[k]))
                 last = 0 if accel > v_pass else (1 if accel >= v1_reg else 2)
         classes.append(last)
     return float(np.count_nonzero(np.diff(classes))) / (cycle.duration_s / 60.0)
