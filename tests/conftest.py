@@ -19,9 +19,13 @@ def cal():
 
 
 @lru_cache(maxsize=None)
-def summary_of(t_to=None, driver="lookahead", regen="reg3", variant="torquesplit", dt=0.001, repeat=1, t_from=None):
-    """The summary of one offline run, once per option set for the whole test session."""
-    cal = config.load_calibration()
+def summary_of(t_to=None, driver="lookahead", regen="reg3", variant="torquesplit", dt=0.001, repeat=1, t_from=None,
+               knowledge="ours"):
+    """The summary of one offline run, once per option set for the whole test session; `knowledge`
+    what the driver knows of our HCU (`--hcu-knowledge`: ours or learn)."""
+    from isg_hil.run_inputs import hcu_knowledge
+
+    cal = hcu_knowledge(config.load_calibration(), knowledge, offline=True)
     cycle = load_cycle("nedc", 0.01, repeat, t_from, t_to)
     result = sim.run(cycle, cal, RunOptions(driver=driver, regen=regen, variant=variant, dt=dt))
     return metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, "nedc", repeat)

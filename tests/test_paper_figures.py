@@ -6,17 +6,22 @@ from conftest import summary_of
 pytestmark = pytest.mark.slow
 
 
-def test_figures_9_10_21_pi_driver_oscillates_only_with_reg3():
+KNOWLEDGE = pytest.mark.parametrize("knowledge", ["ours", "learn"])   # told our HCU's maps, or learning them
+
+
+@KNOWLEDGE
+def test_figures_9_10_21_pi_driver_oscillates_only_with_reg3(knowledge):
     pi_reg3 = summary_of(t_to=100, driver="pi", regen="reg3")
     pi_off = summary_of(t_to=100, driver="pi", regen="off")
-    lookahead = summary_of(t_to=100, driver="lookahead", regen="reg3")
+    lookahead = summary_of(t_to=100, driver="lookahead", regen="reg3", knowledge=knowledge)
     assert pi_reg3["pedal"]["switches"] >= 20
     assert pi_off["pedal"]["switches"] <= 10
     assert lookahead["pedal"]["switches"] <= 10
 
 
-def test_whole_nedc_lookahead_reg3_tracks_the_cycle():
-    s = summary_of()
+@KNOWLEDGE
+def test_whole_nedc_lookahead_reg3_tracks_the_cycle(knowledge):
+    s = summary_of(knowledge=knowledge)
     cycle_length_s = s["duration_s"]          # simulated, not a timing
     assert cycle_length_s == pytest.approx(1180.0)
     assert s["speed_error_kmh"]["outside_tolerance_s"] <= 0.02 * cycle_length_s
@@ -34,9 +39,10 @@ def test_table_1_energy_split_without_regeneration():
     assert e["mech_brake"] == pytest.approx(950, rel=0.25)
 
 
-def test_figure_7_reg3_recovers_40_to_75_percent_of_the_brake_energy():
-    brake_off = summary_of(regen="off")["energy_kJ"]["mech_brake"]
-    reg3 = summary_of(regen="reg3")["energy_kJ"]["regen"]
+@KNOWLEDGE
+def test_figure_7_reg3_recovers_40_to_75_percent_of_the_brake_energy(knowledge):
+    brake_off = summary_of(regen="off", knowledge=knowledge)["energy_kJ"]["mech_brake"]
+    reg3 = summary_of(regen="reg3", knowledge=knowledge)["energy_kJ"]["regen"]
     assert 0.40 * brake_off <= reg3 <= 0.75 * brake_off
 
 
@@ -61,11 +67,12 @@ def test_soc_balance_over_five_nedcs(cal):
     assert cal.bms.soc_hard_min < s["soc"]["min"] and s["soc"]["max"] < cal.bms.soc_hard_max
 
 
-def test_table_3_fuel_ordering_and_savings():
-    base16 = summary_of(variant="base16")["fuel"]["l_per_100km"]
-    base13 = summary_of(variant="base13")["fuel"]["l_per_100km"]
-    stopstart = summary_of(variant="stopstart")["fuel"]["l_per_100km"]
-    torquesplit = summary_of(repeat=5)["fuel"]["last_cycle_l_per_100km"]      # SoC-balanced, as the paper
+@KNOWLEDGE
+def test_table_3_fuel_ordering_and_savings(knowledge):
+    base16 = summary_of(variant="base16", knowledge=knowledge)["fuel"]["l_per_100km"]
+    base13 = summary_of(variant="base13", knowledge=knowledge)["fuel"]["l_per_100km"]
+    stopstart = summary_of(variant="stopstart", knowledge=knowledge)["fuel"]["l_per_100km"]
+    torquesplit = summary_of(repeat=5, knowledge=knowledge)["fuel"]["last_cycle_l_per_100km"]   # SoC-balanced, as the paper
     assert base16 > base13 > stopstart > torquesplit
     for fuel, paper in ((base13, 6.4), (stopstart, 9.0), (torquesplit, 13.1)):
         assert 100 * (1 - fuel / base16) == pytest.approx(paper, abs=3.0)

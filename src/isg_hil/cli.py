@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from functools import partial
 from pathlib import Path
 
 from isg_hil import config, jit, sim
@@ -21,7 +22,7 @@ from isg_hil.bus.trace import TraceError
 from isg_hil.cycles import CYCLES, CycleError
 from isg_hil.options import DRIVERS, REGEN_MODES, VARIANTS, SimulationError
 from isg_hil.plot import PlotError, plot_run
-from isg_hil.run_inputs import add_strategy_option, hcu_knowledge, prepare_run, write_learned_hcu
+from isg_hil.run_inputs import add_strategy_option, hcu_knowledge, prepare_run, seed_learning, write_learned_hcu
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell import commands as bus_commands
 from isg_hil.shell import diagnose
@@ -216,9 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print only the run directory")
     p.add_argument("--python", action="store_true",
                    help="run the model as plain Python (the same code, numba's NUMBA_DISABLE_JIT=1; about 100x slower)")
-    p.add_argument("--hcu-knowledge", default="ours", metavar="ours|learn",
+    p.add_argument("--hcu-knowledge", default="ours", metavar="ours|learn[:FILE]",
                    help="what the driver knows of the HCU's pedal map and regeneration (eq. 44-48): ours (default) or "
-                        "learn (learned while driving, from the linear pedal; writes OUT/learned_hcu.toml)")
+                        "learn (learned while driving, from the linear pedal or FILE's tables; writes "
+                        "OUT/learned_hcu.toml)")
 
     p = sub.add_parser("plot", help="draw the figures of a run directory or of a trace")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR_OR_TRACE")
@@ -303,12 +305,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     extra = {"plant": {"fmu": str(args.plant_fmu), "map": str(args.fmu_map),
                        "outputs_not_given": plant.missing_outputs}} if plant is not None else {}
     bar, progress = _progress(args.quiet)
+    seed = partial(seed_learning, cal, spec=args.hcu_knowledge)
     try:
         if bar is not None:
             with bar:
-                result = sim.run(cycle, cal, opts, progress, plant=plant)
+                result = sim.run(cycle, cal, opts, progress, plant=plant, prepare_state=seed)
         else:
-            result = sim.run(cycle, cal, opts, plant=plant)
+            result = sim.run(cycle, cal, opts, plant=plant, prepare_state=seed)
     except sim.PlantStepError as exc:          # what ran is written, then the one line
         write_run(out, summary_of(exc.result, cal, args.cycle, args.repeat, (args.t_from, args.t_to),
                                   completed=False, **extra), exc.result.timeseries)

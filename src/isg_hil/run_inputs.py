@@ -53,7 +53,8 @@ def hcu_knowledge(cal: config.Calibration, spec: str | Path | None, offline: boo
 
     The look-ahead driver's feed-forward pedal travel and its thresholds (eq. 44-48) depend on the
     HCU's pedal map and its phase-1/2 regeneration torques. `spec`: `ours` (None; ecus/hcu.toml),
-    `learn` (learned while driving, `driver/learning.py`, from the linear start below),
+    `learn` (learned while driving, `driver/learning.py`, from the linear start below; `learn:FILE`
+    from the tables of an HCU description, e.g. an earlier run's learned_hcu.toml: `seed_learning`),
     `linear` (nothing known: the paper's eq. 45, alpha = share of the full torque, and no
     regeneration assumed), or a TOML file with `[pedal]` (`linear = true`, or `map_alpha`,
     `map_speed_rpm`, `map_phi` as in hcu.toml) and/or `[regen]` (`speed_rpm`, `phase1_Nm`,
@@ -63,17 +64,20 @@ def hcu_knowledge(cal: config.Calibration, spec: str | Path | None, offline: boo
     """
     if spec is None or str(spec) == "ours":
         return cal
-    if str(spec) == "learn":
+    seed = learning_seed(spec)
+    if str(spec) == "learn" or seed is not None:
+        if seed is not None:
+            hcu_knowledge(cal, seed)                  # the file is checked now: one line, not at the bench's start
         return config.with_overrides(cal, {"driver.learn.enabled": True}, "--hcu-knowledge learn")
     if offline:
         raise sim.SimulationError(f"--hcu-knowledge {spec}: offline the HCU is ours, so its driver knows it (ours) "
-                                  "or learns it (learn)")
+                                  "or learns it (learn, learn:FILE)")
     if str(spec) == "linear":
         zero = [0.0] * len(cal.hcu.regen.speed_rpm)
         return config.with_overrides(cal, {"driver.common.knows_pedal_map": False, "hcu.regen.phase1_Nm": zero,
                                            "hcu.regen.phase2_Nm": zero}, "--hcu-knowledge linear")
     path = Path(spec)
-    raw = config.read_toml(path, sim.SimulationError, "no such HCU description (or pass ours, linear)")
+    raw = config.read_toml(path, sim.SimulationError, "no such HCU description (or pass ours, learn, linear)")
     overrides: dict = {}
     for table, values in raw.items():
         if table not in HCU_KNOWLEDGE_KEYS or not isinstance(values, dict):
@@ -119,3 +123,33 @@ def write_learned_hcu(out: Path, cal: config.Calibration, state, source: str) ->
     path = out / LEARNED_FILE
     path.write_text(header + tomli_w.dumps(learned_hcu(cal, state)))
     return path
+
+
+def learning_seed(spec: str | Path | None) -> Path | None:
+    """FILE of `learn:FILE`, else None."""
+    text = str(spec) if spec is not None else ""
+    return Path(text[len("learn:"):]) if text.startswith("learn:") else None
+
+
+def seed_learning(cal: config.Calibration, state, spec: str | Path | None = None) -> None:
+    """Start a learning driver (`state`, the plant side's record) from the HCU description of
+    `learn:FILE`, its tables evaluated on the learn grid (linear in each axis, clamped, as the
+    model's maps are read); the variances stay the prior's, so the driver still learns at full pace."""
+    import numpy as np
+
+    seed = learning_seed(spec)
+    if seed is None:
+        return
+    known = hcu_knowledge(cal, seed)
+    learn, pedal, regen = cal.driver.learn, known.hcu.pedal, known.hcu.regen
+    alpha = np.asarray(learn.alpha)
+    for i, rpm in enumerate(learn.speed_rpm):
+        if not known.driver.common.knows_pedal_map:
+            row = alpha                                           # [pedal] linear = true
+        else:
+            rows = np.array([np.interp(alpha, pedal.map_alpha, r) for r in pedal.map_phi])
+            row = np.array([np.interp(rpm, pedal.map_speed_rpm, rows[:, j]) for j in range(len(alpha))])
+        state["learned_phi"][i, :len(alpha)] = row
+    for phase, curve in enumerate((regen.phase1_Nm, regen.phase2_Nm)):
+        state["learned_regen"][phase, :len(learn.regen_speed_rpm)] = np.interp(learn.regen_speed_rpm, regen.speed_rpm,
+                                                                               curve)

@@ -132,13 +132,17 @@ def log_arrays(n: int, opts: RunOptions) -> tuple[np.ndarray, np.ndarray]:
 
 def run(cycle: DriveCycle, cal: config.Calibration, opts: RunOptions,
         progress: Callable[[float], None] | None = None, script: np.ndarray = NO_SCRIPT,
-        oracle: tuple[float, np.ndarray] | None = None, plant=None) -> RunResult:
+        oracle: tuple[float, np.ndarray] | None = None, plant=None,
+        prepare_state: Callable | None = None) -> RunResult:
     """Drive `cycle` closed loop; `script` holds scripted pedals per cycle (`driver.scripted`);
     `oracle` = (step s, ISG torque per step) makes the HCU follow that torque (`hcu/oracle.py`);
-    `plant` (an `fmu.plant_fmu.FmuPlant`) steps the plant instead of the compiled `advance`."""
+    `plant` (an `fmu.plant_fmu.FmuPlant`) steps the plant instead of the compiled `advance`;
+    `prepare_state(state)` may change the initial state record (e.g. a learning driver's start)."""
     check_cycle_sampling(cycle, opts)
     check_options(opts)
     r = Records.of(cal, opts)
+    if prepare_state is not None:
+        prepare_state(r.state[0])
     if oracle is not None:
         step_s, table = oracle
         if len(table) > records.MAX_ORACLE:

@@ -24,7 +24,7 @@ from isg_hil.realtime.memory import memory_summary
 from isg_hil.realtime.schedstat import SAMPLE_PERIOD_S, counted_wait_ms, in_simulated_time
 from isg_hil.realtime.watch import WatchProcess
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
-from isg_hil.run_inputs import hcu_knowledge, prepare_run, write_learned_hcu
+from isg_hil.run_inputs import hcu_knowledge, prepare_run, seed_learning, write_learned_hcu
 from isg_hil.rundir import print_summary, summary_of, write_run
 from isg_hil.shell.common import ShellError, StopFlag
 from isg_hil.fmu.plant_fmu import open_plant_fmu
@@ -61,10 +61,10 @@ def add_bench_options(p: argparse.ArgumentParser, seconds_type) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="KIND[:MESSAGE]@FROM[-TO]",
                    help="inject a fault of the harness's injector at simulated seconds FROM (to TO), e.g. "
                         "drop:BMS_Status@20-25 (a silent BMS) or contactor_open@30; repeatable")
-    p.add_argument("--hcu-knowledge", default="ours", metavar="ours|learn|linear|FILE",
+    p.add_argument("--hcu-knowledge", default="ours", metavar="ours|learn[:FILE]|linear|FILE",
                    help="what the driver assumes of the HCU's pedal map and regeneration torques (eq. 44-48): "
-                        "ours (ecus/hcu.toml; default), learn (learned while driving, written to "
-                        "OUT/learned_hcu.toml), linear (eq. 45, nothing known) or an HCU description "
+                        "ours (ecus/hcu.toml; default), learn (learned while driving from the linear pedal, or "
+                        "from FILE's tables; written to OUT/learned_hcu.toml), linear (eq. 45, nothing known) or an HCU description "
                         "file (harness/README.md), e.g. a learned_hcu.toml")
 
 
@@ -156,6 +156,7 @@ def _plant_session(args, stack: ExitStack, port: int):
     plant = PlantProcess(bus, handle.config, contract, cal, cycle, opts,
                          RealtimeOptions(time_scale=args.time_scale, hcu_wait_s=args.hcu_wait,
                                          spin_s=_spin_s()), trace, stop)
+    seed_learning(cal, plant.state, args.hcu_knowledge)
     if faults:
         plant.injector = FaultInjector(contract, args.time_scale)
         plant.on_cycle = FaultSchedule(plant.injector, faults).poll

@@ -85,7 +85,7 @@ def _bench_main(conn, params: BenchParams) -> None:
     from isg_hil.bus.trace import TraceWriter
     from isg_hil.driver.scripted import pedal_script
     from isg_hil.options import RunOptions
-    from isg_hil.run_inputs import hcu_knowledge
+    from isg_hil.run_inputs import hcu_knowledge, seed_learning, write_learned_hcu
     from isg_hil.rundir import summary_of, write_run
     from isg_hil.shell.common import StopFlag
     from isg_hil.shell.plant import PlantProcess, RealtimeOptions
@@ -108,6 +108,7 @@ def _bench_main(conn, params: BenchParams) -> None:
         bench = PlantProcess(bus, params.bus_config, contract, cal, cycle, opts,
                              RealtimeOptions(time_scale=params.time_scale, hcu_wait_s=params.hcu_wait_s), trace, stop,
                              pedal_script(scenario.pedals, opts.cycle_s, len(cycle.speed_m_s)))
+        seed_learning(cal, bench.state, params.hcu_knowledge)
         plant_fmu = open_plant_fmu(params.plant_fmu, params.fmu_map, opts.dt)
         if plant_fmu is not None:
             bench.plant_fmu = plant_fmu
@@ -122,6 +123,8 @@ def _bench_main(conn, params: BenchParams) -> None:
                              bus={**bench.bus_summary(), "hcu_knowledge": params.hcu_knowledge},
                              faults=injector.report())
         write_run(params.out, summary, result.timeseries)
+        if cal.driver.learn.enabled:
+            write_learned_hcu(params.out, cal, bench.state, f"harness scenario {scenario.name}")
         if bench.failure is not None:
             raise RuntimeError(bench.failure)
         conn.send(("done", summary))
