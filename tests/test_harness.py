@@ -53,20 +53,22 @@ def judged(proc):
     return proc
 
 
-def judged_run(tmp_path, selection, hcu_cmd, extra=()):
+def judged_run(tmp_path, selection, hcu_cmd, extra=(), knowledge="ours"):
     """`run_harness` at SCALE, and again at each lower scale of FALLBACK_SCALES while its bench overran in
     every attempt (a loaded host); the first run that judged is returned, else the test fails."""
     scales = [SCALE] + [s for s in FALLBACK_SCALES if float(s) < float(SCALE)]
     for scale in scales:
         where = tmp_path / f"at-{scale}x"
         where.mkdir()
-        proc, junit, out = run_harness(where, selection, hcu_cmd, scale, extra)
+        proc, junit, out = run_harness(where, selection, hcu_cmd, scale, extra, knowledge)
         if not unjudged(proc):
             return proc, junit, out
     judged(proc)
 
 
-def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=()):
+def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=(), knowledge="ours"):
+    """A nested harness run; with `hcu_cmd` the bench's driver is told `knowledge` (ours: our HCU
+    with one fault has our pedal map), or None: the harness's default for an HCU not ours (learn)."""
     junit = tmp_path / "junit.xml"
     out = tmp_path / "results"
     selections = [selection] if isinstance(selection, str) else list(selection)
@@ -74,6 +76,8 @@ def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=()):
                "--harness-out", str(out), "--junitxml", str(junit), *extra]
     if hcu_cmd:
         command += ["--hcu-cmd", hcu_cmd]
+        if knowledge is not None and "--hcu-knowledge" not in extra:
+            command += ["--hcu-knowledge", knowledge]
     proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
     return proc, junit, out
 
@@ -279,3 +283,16 @@ def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sa
     proc, _ = plain_hcu_runs["ours"]
     judged(proc)
     assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in proc.stdout, proc.stdout[-3000:]
+
+
+def test_the_harness_learns_an_undisclosed_hcu_before_judging_it(tmp_path):
+    """The plain HCU with a progressive pedal map (alpha^2) and regeneration nobody told the bench:
+    by default the bench's driver learns it in a warm-up on the NEDC's first ECE-15 and starts each
+    bench from there, and the launch (REQ-FUN-1) passes; the report says what the driver knew."""
+    command = f"{without_isg_hil(PLAIN)} --pedal progressive:2 --regen1 6 --regen2 30"
+    proc, junit, out = judged_run(tmp_path, PLAIN_SELECTION[2:], command, extra=("--hcu-via", "socketcand"),
+                                  knowledge=None)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    assert "knew the HCU's pedal map and regeneration as: learned, in a warm-up on nedc_first_ece" in proc.stdout
+    warm_up = next(out.glob("warm-up-*"))
+    assert "pedal-map and" in next(warm_up.rglob("learned_hcu.toml")).read_text()

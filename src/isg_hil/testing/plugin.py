@@ -43,6 +43,7 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import time
@@ -58,6 +59,9 @@ from isg_hil.shell.faults import Fault
 RESULTS_KEY = pytest.StashKey[list]()
 LIMITS_KEY = pytest.StashKey[dict]()
 INCONCLUSIVE = "inconclusive: "
+# the learning driver's warm-up: the NEDC's first ECE-15 drives the pedal map's low and middle travel
+# at the speeds of most scenarios and brakes with and without the switch (195 s simulated)
+WARM_UP_SCENARIO = "nedc_first_ece"
 BENCH_OVERRAN = INCONCLUSIVE + "the bench overran"
 HCU_STARVED = INCONCLUSIVE + "the HCU under test waited"
 
@@ -72,9 +76,11 @@ def pytest_addoption(parser):
     g.addoption("--hcu-via", default="embedded", choices=("embedded", "socketcand"),
                 help="how the HCU under test joins the embedded bus: embedded (this package's python-can "
                      "interface; default) or socketcand (python-can's own client: an HCU without isg-hil)")
-    g.addoption("--hcu-knowledge", default="ours", metavar="ours|linear|FILE",
+    g.addoption("--hcu-knowledge", default=None, metavar="ours|learn[:FILE]|linear|FILE",
                 help="what the bench's driver assumes of the HCU's pedal map and regeneration torques: ours "
-                     "(default), linear (eq. 45, nothing known) or an HCU description file (harness/README.md)")
+                     "(default for our HCU), learn (default with --hcu-cmd or --hcu-external: learned in a "
+                     f"warm-up on scenario {WARM_UP_SCENARIO}, then by every bench from there), learn:FILE, linear "
+                     "(eq. 45, nothing known) or an HCU description file (harness/README.md)")
     g.addoption("--hcu-priority", default="other", metavar="CLASS",
                 help="scheduling class of the HCU under test: other (default: as it starts; ours asks for "
                      "SCHED_FIFO 10 itself), fifo:N or rr:N (fifo:10 = the bench's own class)")
@@ -148,6 +154,8 @@ class HilSession:
     scenarios: dict
     time_scale: float
     scheduling: object                   # the HCU's scheduling class (realtime.schedclass)
+    knowledge: str = "ours"              # what the bench's driver knows of the HCU (run_inputs.hcu_knowledge)
+    knowledge_said: str = "ours"         # the same, as the report says it
     stack: ExitStack = field(default_factory=ExitStack)
     relay_watch: object = None           # the embedded bus relay's run-queue wait (realtime.schedstat)
 
@@ -197,7 +205,8 @@ def hil(pytestconfig):
     stack = ExitStack()
     try:
         contract = BusContract(opt("dbc"))
-        hcu_knowledge(config.load_calibration(opt("ecus")), opt("hcu_knowledge"))    # checked once, here
+        knowledge = opt("hcu_knowledge") or ("learn" if opt("hcu_cmd") or opt("hcu_external") else "ours")
+        hcu_knowledge(config.load_calibration(opt("ecus")), knowledge)    # checked once, here
         from isg_hil.fmu.plant_fmu import check_plant_fmu
 
         check_plant_fmu(opt("plant_fmu"), opt("fmu_map"))                           # checked once; each bench loads it
@@ -210,7 +219,8 @@ def hil(pytestconfig):
         stack.close()
         pytest.exit(f"isg-hil harness: {exc}", returncode=4)
     session = HilSession(pytestconfig, handle.config, handle.environment, handle.where(), contract,
-                         scenarios, opt("time_scale"), scheduling, stack)
+                         scenarios, opt("time_scale"), scheduling, knowledge, stack)
+    session.knowledge_said = knowledge
     if handle.relay_pid:                       # the relay is part of the bench: its CPU waits are the bench's
         from isg_hil.realtime.schedstat import RunQueueWatch
 
@@ -354,7 +364,7 @@ class HarnessBench:
         view = BusView(view_bus, hil.contract, scale)
         self.stack.callback(view.close)
         params = BenchParams(hil.bus_config, hil.option("dbc"), hil.option("ecus"), sc, scale, out,
-                             hcu_knowledge=hil.option("hcu_knowledge"), plant_fmu=hil.option("plant_fmu"),
+                             hcu_knowledge=hil.knowledge, plant_fmu=hil.option("plant_fmu"),
                              fmu_map=hil.option("fmu_map"))
         process = BenchProcess(params)
         self.stack.callback(process.stop)
@@ -403,9 +413,36 @@ def _test_dir(root: Path, nodeid: str) -> Path:
     return root / re.sub(r"[^A-Za-z0-9_.-]+", "_", nodeid.split("::", 1)[-1]).strip("_")
 
 
+def _warm_up(hil: HilSession) -> None:
+    """Once per session (per xdist worker): the driver learns the HCU under test on the warm-up
+    scenario, and every bench after starts from what it learned (`learn:FILE`). A warm-up that did
+    not complete ends the session: no test could be judged fairly without it."""
+    from isg_hil.run_inputs import LEARNED_FILE
+
+    out = Path(hil.option("harness_out")) / f"warm-up-{os.getpid()}"
+    if out.exists():
+        shutil.rmtree(out)
+    harness = HarnessBench(hil, out)
+    try:
+        run = harness.start(WARM_UP_SCENARIO)
+        summary = run.wait_done()
+    except Exception as exc:                     # the bench's own one-line reasons
+        harness.close()
+        pytest.exit(f"isg-hil harness: the driver's warm-up on {WARM_UP_SCENARIO} failed: {exc}", returncode=4)
+    harness.close()
+    learned = run.out / LEARNED_FILE
+    if not summary or not summary.get("completed") or not learned.is_file():
+        pytest.exit(f"isg-hil harness: the driver's warm-up on {WARM_UP_SCENARIO} did not complete ({run.out})",
+                    returncode=4)
+    hil.knowledge = f"learn:{learned}"
+    hil.knowledge_said = f"learned, in a warm-up on {WARM_UP_SCENARIO} and then by each bench"
+
+
 @pytest.fixture
 def bench(hil, request):
     """Start plant benches on scenarios for this test; everything is stopped at its end."""
+    if hil.knowledge == "learn":
+        _warm_up(hil)
     out = _test_dir(Path(hil.option("harness_out")), request.node.nodeid)
     if out.exists():
         shutil.rmtree(out)
@@ -437,7 +474,7 @@ def bench(hil, request):
         "text": marker.args[1] if marker and len(marker.args) > 1 else "",
         "scenarios": ", ".join(r.scenario for r in harness.runs),
         "outcome": outcome, "reason": reason, "seconds": time.monotonic() - started,
-        "traces": traces if keep else []}
+        "traces": traces if keep else [], "knowledge": hil.knowledge_said}
     if not keep and not hil.option("keep_traces") and out.exists():
         shutil.rmtree(out, ignore_errors=True)
 
@@ -616,6 +653,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     for r in results:
         if r["reason"]:
             terminalreporter.write_line(f"{r['test']}: {r['reason']}")
+    for knowledge in sorted({r.get("knowledge", "ours") for r in results}):
+        terminalreporter.write_line(f"the bench's driver knew the HCU's pedal map and regeneration as: {knowledge}")
     terminalreporter.write_line(verdict_counts(results))
 
 
