@@ -99,6 +99,22 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_study(args) -> int:
+    return {"lookahead": cmd_study_lookahead, "learning": cmd_study_learning}[args.study](args)
+
+
+def cmd_study_learning(args) -> int:
+    """The learning driver against our HCU, cycle after cycle (`studies/learning.py`)."""
+    from isg_hil.studies import learning
+
+    rows = learning.run_study(args.cycle, args.cycles, args.ecus)
+    paths = learning.write_outputs(rows, args.cycle, args.out)
+    print(learning.markdown(rows, args.cycle), end="")
+    for path in paths:
+        print(path)
+    return 0
+
+
 def cmd_study_lookahead(args) -> int:
     """The grid of the look-ahead study, its table, choices and figure (`studies/lookahead.py`)."""
     import os
@@ -247,6 +263,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--workers", type=_repeat, default=None, help="processes (default: one per CPU)")
     q.add_argument("--ecus", type=Path, default=None, help="calibration directory")
     q.add_argument("--out", type=Path, required=True, help="directory for lookahead.csv, best.csv, best.md, lookahead.png")
+    q = studies.add_parser("learning", help="how fast the driver learns our HCU's pedal map and regeneration "
+                                            "(--hcu-knowledge learn), cycle after cycle")
+    q.add_argument("--cycle", default="nedc", choices=sorted(CYCLES), help="drive cycle (default nedc)")
+    q.add_argument("--cycles", type=_repeat, default=3, help="cycles driven while learning (default 3)")
+    q.add_argument("--ecus", type=Path, default=None, help="calibration directory")
+    q.add_argument("--out", type=Path, required=True, help="directory for learning.csv and learning.md")
     p = sub.add_parser("optimal", help="the fuel lower bound of a cycle by dynamic programming, beside the rule-based HCU")
     p.add_argument("--cycle", default="nedc", choices=sorted(CYCLES), help="drive cycle (default nedc)")
     p.add_argument("--from", dest="t_from", type=_seconds, default=None, metavar="S", help="start of the segment (s)")
@@ -276,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only", choices=BENCHMARK_GROUPS,
                    default=None, help="run one group of figures (bench: the bus bench's CPU per simulated second)")
     parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "compile": cmd_compile, "sweep": cmd_sweep,
-                                  "study": cmd_study_lookahead, "optimal": cmd_optimal, "fmu": cmd_fmu,
+                                  "study": cmd_study, "optimal": cmd_optimal, "fmu": cmd_fmu,
                                   **bus_commands.add_parsers(sub, add_run_options, _positive_float, _seconds),
                                   **diagnose.add_parser(sub)})
     return parser
