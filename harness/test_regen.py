@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from isg_hil.signals import EngineMode, EngineState, IsgMode
-from isg_hil.testing.checks import envelope, value_at
+from isg_hil.testing.checks import envelope, first_time, value_at
 
 
 def regen_samples(run, t_from, t_to):
@@ -72,8 +72,14 @@ def test_hard_braking_fades_regen_out_and_never_stalls_the_engine(bench, require
 def test_coasting_in_gear_cuts_fuel_and_never_motors_the_isg(bench):
     run = bench.start("coast_down")
     run.wait_done()
-    ems = run.view.table("HCU_EmsCommand", 28.5, 40.0)
-    mcu = run.view.table("HCU_McuCommand", 28.5, 40.0)
+    # coasting from the first APS frame with the gas at 0 (the driver's foot lifts through its
+    # lag, from a travel that depends on the HCU's pedal map), plus two HCU cycles to answer
+    t_aps, alpha = run.view.series("AccelPedal", 28.0, 40.0)
+    released = first_time(t_aps, alpha == 0.0)
+    run.require(released is not None and released < 30.0, "the gas pedal at 0 on the bus by 30 s")
+    start = max(28.5, released + 0.02)
+    ems = run.view.table("HCU_EmsCommand", start, 40.0)
+    mcu = run.view.table("HCU_McuCommand", start, 40.0)
     rpm = value_at(run.view, "EngineSpeed", ems["t"])
     fast = rpm > 1500.0
     run.require(fast.sum() > 100, "the engine above 1500 rpm while coasting (100 frames or more)")
