@@ -44,5 +44,5 @@ def test_a_bad_description_is_one_line_naming_the_file_and_the_key(tmp_path, tex
 
 
 def test_a_missing_description_names_the_choices(tmp_path):
-    with pytest.raises(SimulationError, match="no such HCU description \\(or pass ours, linear\\)"):
+    with pytest.raises(SimulationError, match="no such HCU description \\(or pass ours, learn, linear\\)"):
         hcu_knowledge(CAL, tmp_path / "nope.toml")
