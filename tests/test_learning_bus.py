@@ -21,11 +21,11 @@ from isg_hil.metrics import tolerance_band
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAIN = ROOT / "tests" / "hcus" / "plain_hcu.py"
+sys.path.insert(0, str(PLAIN.parent))
+from plain_hcu import SHAPES  # noqa: E402  the maps the HCU runs: the exact description is written from them
 SCALE = "5"
 KINDS = ("progressive", "regressive", "steep", "flat", "progressive")
 SHAPE_RANGE = {"progressive": (1.5, 2.5), "regressive": (1.5, 2.5), "steep": (1.4, 2.2), "flat": (0.65, 0.85)}
-SHAPES = {"progressive": lambda a, k: a ** k, "regressive": lambda a, k: 1.0 - (1.0 - a) ** k,
-          "steep": lambda a, k: np.minimum(1.0, k * a), "flat": lambda a, k: k * a}
 
 
 def draw(i: int) -> dict:
@@ -40,7 +40,7 @@ def draw(i: int) -> dict:
 def description(hcu: dict) -> str:
     """The exact HCU description of a draw (the format of --hcu-knowledge FILE)."""
     alpha = np.linspace(0.0, 1.0, 16)
-    row = [round(float(x), 6) for x in SHAPES[hcu["kind"]](alpha, hcu["k"])]
+    row = [round(SHAPES[hcu["kind"]](float(a), hcu["k"]), 6) for a in alpha]
     low = hcu["min_rpm"]
     return (f"[pedal]\nmap_alpha = {[round(float(a), 6) for a in alpha]}\nmap_speed_rpm = [800.0, 6500.0]\n"
             f"map_phi = [{row}, {row}]\n[regen]\nspeed_rpm = [{low - 1.0}, {float(low)}, 6500.0]\n"

@@ -427,9 +427,9 @@ def _warm_up(hil: HilSession) -> None:
         run = harness.start(WARM_UP_SCENARIO)
         summary = run.wait_done()
     except Exception as exc:                     # the bench's own one-line reasons
-        harness.close()
         pytest.exit(f"isg-hil harness: the driver's warm-up on {WARM_UP_SCENARIO} failed: {exc}", returncode=4)
-    harness.close()
+    finally:
+        harness.close()
     learned = run.out / LEARNED_FILE
     if not summary or not summary.get("completed") or not learned.is_file():
         pytest.exit(f"isg-hil harness: the driver's warm-up on {WARM_UP_SCENARIO} did not complete ({run.out})",
