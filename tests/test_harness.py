@@ -53,20 +53,20 @@ def judged(proc):
     return proc
 
 
-def judged_run(tmp_path, selection, hcu_cmd, extra=(), knowledge="ours"):
-    """`run_harness` at SCALE, and again at each lower scale of FALLBACK_SCALES while its bench overran in
+def judged_run(tmp_path, selection, hcu_cmd, extra=(), knowledge="ours", scale=SCALE, timeout_s=600):
+    """`run_harness` at `scale`, and again at each lower scale of FALLBACK_SCALES while its bench overran in
     every attempt (a loaded host); the first run that judged is returned, else the test fails."""
-    scales = [SCALE] + [s for s in FALLBACK_SCALES if float(s) < float(SCALE)]
+    scales = [scale] + [s for s in FALLBACK_SCALES if float(s) < float(scale)]
     for scale in scales:
         where = tmp_path / f"at-{scale}x"
         where.mkdir()
-        proc, junit, out = run_harness(where, selection, hcu_cmd, scale, extra, knowledge)
+        proc, junit, out = run_harness(where, selection, hcu_cmd, scale, extra, knowledge, timeout_s)
         if not unjudged(proc):
             return proc, junit, out
     judged(proc)
 
 
-def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=(), knowledge="ours"):
+def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=(), knowledge="ours", timeout_s=600):
     """A nested harness run; with `hcu_cmd` the bench's driver is told `knowledge` (ours: our HCU
     with one fault has our pedal map), or None: the harness's default for an HCU not ours (learn)."""
     junit = tmp_path / "junit.xml"
@@ -78,7 +78,7 @@ def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=(), knowledge="
         command += ["--hcu-cmd", hcu_cmd]
         if knowledge is not None and "--hcu-knowledge" not in extra:
             command += ["--hcu-knowledge", knowledge]
-    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
     return proc, junit, out
 
 
@@ -229,7 +229,7 @@ PLAIN_SELECTION = ["harness/test_commands.py::test_command_periods_match_the_dbc
 
 
 def without_isg_hil(script: Path) -> str:
-    """A command that runs `script` as a process with only python-can and cantools would
+    """A command that runs `script` as a process with only public libraries would
     (tests/hcus/isolated.py: no isg_hil importable, the environment's PYTHON* variables ignored)."""
     import sysconfig
 
@@ -256,7 +256,7 @@ def plain_hcu_runs(tmp_path_factory):
 
 
 def test_an_hcu_with_only_python_can_passes_through_the_socketcand_endpoint(plain_hcu_runs):
-    """An HCU written from the DBC alone (python-can and cantools, isg_hil refused at import) joins the
+    """An HCU written from the DBC alone (python-can, cantools, can-isotp, udsoncan; isg_hil refused at import) joins the
     embedded bus through python-can's own socketcand client, and passes REQ-COM-1/2 and REQ-FUN-1 at
     1x, the bench's driver told of its linear pedal map and its regeneration (tests/hcus/plain_hcu.toml)."""
     proc, junit = plain_hcu_runs["described"]
@@ -285,14 +285,21 @@ def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sa
     assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in proc.stdout, proc.stdout[-3000:]
 
 
-def test_the_harness_learns_an_undisclosed_hcu_before_judging_it(tmp_path):
-    """The plain HCU with a progressive pedal map (alpha^2) and regeneration nobody told the bench:
-    by default the bench's driver learns it in a warm-up on the NEDC's first ECE-15 and starts each
-    bench from there, and the launch (REQ-FUN-1) passes; the report says what the driver knew."""
-    command = f"{without_isg_hil(PLAIN)} --pedal progressive:2 --regen1 6 --regen2 30"
-    proc, junit, out = judged_run(tmp_path, PLAIN_SELECTION[2:], command, extra=("--hcu-via", "socketcand"),
-                                  knowledge=None)
+def test_the_whole_harness_passes_an_hcu_it_is_not_told_of(tmp_path):
+    """The plain HCU (python-can, cantools, can-isotp and udsoncan; isg_hil refused at import) with a
+    progressive pedal map (alpha^2.2) and regeneration nobody told the bench, through the socketcand
+    endpoint: by default the bench's driver learns it in a warm-up on the NEDC's first ECE-15 and
+    starts each bench from there, and every requirement of harness/ passes, its diagnostics too: an
+    HCU written from the DBC and harness/requirements.toml alone is judged on what it does, not on
+    what the bench assumed of it. The report says what the driver knew."""
+    command = f"{without_isg_hil(PLAIN)} --pedal progressive:2.2 --regen1 8 --regen2 35 --regen-min-rpm 1200"
+    proc, junit, out = judged_run(tmp_path, ["harness"], command, extra=("--hcu-via", "socketcand"), knowledge=None,
+                                  scale="3", timeout_s=1800)
     assert proc.returncode == 0, proc.stdout[-3000:]
+    cases = list(ET.parse(junit).getroot().iter("testcase"))
+    assert cases and not any(list(c.iter("failure")) + list(c.iter("error")) + list(c.iter("skipped")) for c in cases)
+    assert any(c.get("classname", "").endswith("test_diagnostics") for c in cases), "the diagnostics were not run"
+    assert f"{len(cases)} tests: {len(cases)} passed, 0 failed" in proc.stdout, proc.stdout[-3000:]
     assert "knew the HCU's pedal map and regeneration as: learned, in a warm-up on nedc_first_ece" in proc.stdout
     warm_up = next(out.glob("warm-up-*"))
     assert "pedal-map and" in next(warm_up.rglob("learned_hcu.toml")).read_text()

@@ -5,10 +5,12 @@ and any import of isg_hil refused outright.
     python -I -S tests/hcus/isolated.py SITE_PACKAGES SCRIPT [ARGS...]
 
 `-I` keeps the environment's PYTHON* variables and the script's directory off the path, `-S` skips
-the site module; what is left is what an environment with only python-can and cantools has.
+the site module; what is left is the script's own directory and what an environment with only the
+public libraries it names (python-can, cantools, can-isotp, udsoncan) has.
 """
 
 import importlib.abc
+import os
 import runpy
 import sys
 
@@ -21,6 +23,7 @@ class RefuseIsgHil(importlib.abc.MetaPathFinder):
 
 
 site_packages, script, *argv = sys.argv[1:]
+sys.path[:0] = [os.path.dirname(os.path.abspath(script))]     # as `python SCRIPT` puts it first
 sys.path.append(site_packages)
 sys.meta_path.insert(0, RefuseIsgHil())
 sys.argv = [script, *argv]
