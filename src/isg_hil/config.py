@@ -66,6 +66,7 @@ class Clutch:
     launch_kp_Nm_per_rad_s: float = _num(0, 100)
     launch_ki_Nm_per_rad: float = _num(0, 1000)
     lock_slip_rad_s: float = _num(0.01, 50)
+    unlock_slip_factor: float = _num(1, 100)
     open_rate_Nm_s: float = _num(10, 1e6)
 
 
@@ -123,6 +124,8 @@ class Ems:
     idle_ki_Nm_per_rad: float = _num(0, 500)
     speed_kp_Nm_per_rad_s: float = _num(0, 50)
     firing_speed_rad_s: float = _num(10, 200)
+    idle_governor_band_rad_s: float = _num(0, 200)
+    eline_search_loads: float = _count(11, 1001)
     fuel_lhv_J_per_kg: float = _num(20e6, 60e6)
     fuel_density_kg_per_L: float = _num(0.6, 0.9)
     engine_1300: Engine = None  # type: ignore[assignment]
@@ -156,6 +159,7 @@ class Regen:
     phase1_Nm: list = _list(0, 1000)
     phase2_Nm: list = _list(0, 1000)
     pedal_gain: float = _num(0, 5)
+    ratio_min_speed_m_s: float = _num(0.01, 5)
 
 
 @dataclass(frozen=True)
@@ -163,6 +167,11 @@ class StopStart:
     min_run_s: float = _num(0, 60)
     stop_speed_m_s: float = _num(0, 2)
     soc_min: float = _num(0, 1)
+
+
+@dataclass(frozen=True)
+class GearChange:
+    sync_margin_rad_s: float = _num(0, 100)
 
 
 @dataclass(frozen=True)
@@ -181,6 +190,7 @@ class Hcu:
     soc: SocControl = None  # type: ignore[assignment]
     regen: Regen = None  # type: ignore[assignment]
     stop_start: StopStart = None  # type: ignore[assignment]
+    gear_change: GearChange = None  # type: ignore[assignment]
 
 
 @dataclass(frozen=True)
@@ -193,6 +203,7 @@ class ConventionalPi:
 class Lookahead:
     p_gain: float = _num(0, 1e5)
     i_gain: float = _num(0, 1e5)
+    integral_limit_N: float = _num(0, 1e6)
     lookahead_time_s: float = _num(0.05, 10)
     steps: float = _count(1, 10)
     step_decay: float = _num(0.01, 1)

@@ -179,6 +179,6 @@ def lookahead_step(p, s, v, v_d, v_ahead, v_behind, v_next, gear_select, clutch_
         s.alpha, s.beta = 0.0, min(max(beta, p.driver_common_beta_zero_plus), 1.0)
     if state == H1 or state == H3:
         s.integral += (v_d - v) * p.cycle_s
-        limit = 3000.0 / max(p.driver_lookahead_i_gain, 1e-9)
+        limit = p.driver_lookahead_integral_limit_N / max(p.driver_lookahead_i_gain, 1e-9)
         s.integral = min(max(s.integral, -limit), limit)
     s.driver_state = state

@@ -76,7 +76,7 @@ def hcu_step(p, h, st, c):
     coupled = st.gear_actual > 0 and st.clutch_state == ClutchState.LOCKED and not clutch_open
     if not coupled:
         sync = (p.speed_ratio[gear_select] if 0 < gear_select <= p.gears else 0.0) * v
-        if gear_select > 0 and sync > p.ems_idle_speed_rad_s + 5.0:
+        if gear_select > 0 and sync > p.ems_idle_speed_rad_s + p.hcu_gear_change_sync_margin_rad_s:
             c.engine_mode = EngineMode.SPEED                 # gear change: match the new gear's speed
             c.engine_speed_request = sync
         else:
@@ -86,7 +86,7 @@ def hcu_step(p, h, st, c):
 
     if gas_released:
         c.engine_mode = EngineMode.FUEL_CUT
-        speed_ratio = omega / v if v > 0.5 else 0.0
+        speed_ratio = omega / v if v > p.hcu_regen_ratio_min_speed_m_s else 0.0
         if p.oracle_n > 0:
             t_reg = oracle_regen(p, h, generator_limit)
         else:

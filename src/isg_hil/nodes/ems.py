@@ -42,8 +42,9 @@ def ems_step(p, s, c, omega, engine_max):
         t_max = engine_max + loss
         error = p.ems_idle_speed_rad_s - omega
         s.idle_integral = min(max(s.idle_integral + p.ems_idle_ki_Nm_per_rad * error * p.cycle_s, 0.0), t_max)
-        # the governor acts only near idle (within 20 rad/s above it); far above idle it is no floor
-        idle_floor = loss + p.ems_idle_kp_Nm_per_rad_s * error + s.idle_integral if error > -20.0 else 0.0
+        # the governor acts only near idle; far above idle it is no floor
+        idle_floor = (loss + p.ems_idle_kp_Nm_per_rad_s * error + s.idle_integral
+                      if error > -p.ems_idle_governor_band_rad_s else 0.0)
         if c.engine_mode == EngineMode.FUEL_CUT and omega > p.ems_fuel_cut_min_speed_rad_s:
             requested = 0.0
         elif c.engine_mode == EngineMode.SPEED:

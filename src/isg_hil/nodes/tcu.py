@@ -48,8 +48,8 @@ def tcu_step(p, s, c, omega):
             s.slip_integral = 0.0
     elif s.gear == 0:
         s.clutch_demand, s.clutch_state = 0.0, ClutchState.OPEN
-    elif s.clutch_state == ClutchState.LOCKED and abs(slip) < 10.0 * lock_slip:
-        # stays clamped; only a real overload slip (10 x the lock threshold) re-enters eq. 13
+    elif s.clutch_state == ClutchState.LOCKED and abs(slip) < p.tcu_clutch_unlock_slip_factor * lock_slip:
+        # stays clamped; only a real overload slip re-enters eq. 13
         s.clutch_demand = torque_max
     elif s.stuck or (s.clutch_state != ClutchState.OPEN and abs(slip) < lock_slip and s.clutch_demand > 0.0):
         s.clutch_state, s.clutch_demand = ClutchState.LOCKED, torque_max

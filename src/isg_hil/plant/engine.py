@@ -70,11 +70,12 @@ def linspace_point(start, stop, num, i):
 
 @compiled
 def best_bsfc_torque(p, omega):
-    """The brake torque of the lowest BSFC at omega, among 81 loads from 20 % to full load."""
+    """The brake torque of the lowest BSFC at omega, among `eline_search_loads` loads from 20 % to full load."""
     full = max_torque(p, omega)
     best, best_torque = float("inf"), 0.0
-    for i in range(81):
-        torque = linspace_point(0.2, 1.0, 81, i) * full
+    n = int(p.ems_eline_search_loads)
+    for i in range(n):
+        torque = linspace_point(0.2, 1.0, n, i) * full
         value = bsfc(p, omega, torque)
         if value < best:
             best, best_torque = value, torque
