@@ -19,6 +19,8 @@ import pytest
 
 from isg_hil.bus.codec import BusContract, default_dbc
 
+pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
+
 ISG_HIL = [sys.executable, "-m", "isg_hil.cli"]
 
 

@@ -306,6 +306,7 @@ def bench(tmp_path):
     b.close()
 
 
+@pytest.mark.bus
 def test_tester_reads_dids_and_dtcs_through_isotp(bench):
     with bench.tester() as t:
         values = t.read(dids.VIN, dids.SOFTWARE_VERSION, dids.SOC, dids.DEGRADED, dids.STRATEGY)
@@ -322,6 +323,7 @@ def test_tester_reads_dids_and_dtcs_through_isotp(bench):
         assert t.raw(b"\x3e\x00", functional=True) == b"\x7e\x00"
 
 
+@pytest.mark.bus
 def test_s3_timeout_and_reset_over_the_bus(bench):
     with bench.tester() as t:
         t.client.change_session(3)
@@ -336,6 +338,7 @@ def test_s3_timeout_and_reset_over_the_bus(bench):
         assert t.read(dids.ACTIVE_SESSION)[dids.ACTIVE_SESSION] == 1
 
 
+@pytest.mark.bus
 def test_clear_over_the_bus_waits_for_the_memory_file(bench, tmp_path):
     mem = bench.node.diag.memory
     for _ in range(20):

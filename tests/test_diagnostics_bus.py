@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
+
 ROOT = Path(__file__).resolve().parents[1]
 ISG_HIL = [sys.executable, "-m", "isg_hil.cli"]
 PLAIN_TESTER = ROOT / "tests" / "hcus" / "plain_tester.py"

@@ -33,6 +33,7 @@ def test_every_page_has_commands():
     assert all(commands(p) for p in PAGES if p.name != "vcan.md")
 
 
+@pytest.mark.bus
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_the_commands_of_a_page_run_as_written(page):
     for line in commands(page):
@@ -46,3 +47,23 @@ def test_the_commands_of_a_page_run_as_written(page):
             # `| head` closes the pipe early: that SIGPIPE (141) is the reader's choice, not a failure
             ok = proc.returncode == 0 or ("| head" in command and proc.returncode == 141)
             assert ok, f"{page.name}: {command}\n{proc.stdout[-1500:]}\n{proc.stderr[-1500:]}"
+
+
+def readme_commands() -> list[str]:
+    block = re.search(r"```sh\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+    return [line for line in block.group(1).splitlines() if line.strip()]
+
+
+def test_ci_runs_exactly_the_readme_s_test_command():
+    """The README opens with the two fresh-machine commands; `.ci/run` runs the second as written."""
+    main_job, tests = readme_commands()
+    assert main_job.startswith("./tools/setup.sh && ") and tests.startswith("./tools/setup.sh && ")
+    assert tests + " || exit 1" in (ROOT / ".ci" / "run").read_text()
+
+
+def test_the_readme_is_a_user_s_document():
+    """Short, and no run logs: no dates, commit hashes or words of a working diary."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    diary = re.findall(r"\b(?:20\d\d-\d\d-\d\d|today|yesterday|this session|[0-9a-f]{7,40})\b", text, flags=re.I)
+    assert not diary, diary

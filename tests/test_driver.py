@@ -115,6 +115,6 @@ def test_lookahead_driver_drives_the_new_cycles_within_their_band(cal, name):
     assert s["distance_km"] * 1000 == pytest.approx(cycle.distance_m, rel=0.005)
     assert s["speed_error_kmh"]["outside_tolerance_s"] <= 0.02 * cycle.duration_s
     assert s["engine_stalls"] == 0
-    # not the 5 per minute (README: the cycles themselves ask for more); no more than 1.5 x
+    # not the 5 per minute (docs/results.md: the cycles themselves ask for more); no more than 1.5 x
     # the switches of a driver who follows the target exactly
     assert s["pedal"]["switches_per_min"] <= 1.5 * target_switches(name)

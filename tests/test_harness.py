@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
+
 ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
 # time scale of these nested harness runs; a proof whose bench overran in every attempt is run again at

@@ -111,6 +111,7 @@ def test_trace_decode_of_a_broken_trace_is_one_line(tmp_path):
         assert proc.stderr.count("\n") == 1 and str(path) in proc.stderr, (name, proc.stderr)
 
 
+@pytest.mark.bus
 def test_a_plant_killed_with_sigkill_leaves_a_trace_whose_complete_lines_are_valid(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "isg_hil.cli", "run", "--cycle", "nedc", "--from", "0", "--to",

@@ -1,6 +1,6 @@
 """On the bus, the bench's driver learns HCUs whose pedal maps and regeneration it is not told.
 
-Five HCUs written from the DBC alone (tests/hcus/plain_hcu.py, python-can and cantools only),
+Five HCUs written from the DBC alone (tests/hcus/plain_hcu.py, public libraries only),
 each with a pedal map and regeneration torques drawn at random (progressive, regressive, steep,
 flat), drive NEDC 0-200 s on the embedded bus twice: the driver learning (--hcu-knowledge learn)
 and the driver told the exact map (a description file written here). Learning must keep the car
@@ -23,6 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PLAIN = ROOT / "tests" / "hcus" / "plain_hcu.py"
 sys.path.insert(0, str(PLAIN.parent))
 from plain_hcu import SHAPES  # noqa: E402  the maps the HCU runs: the exact description is written from them
+
+pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
 SCALE = "5"
 KINDS = ("progressive", "regressive", "steep", "flat", "progressive")
 SHAPE_RANGE = {"progressive": (1.5, 2.5), "regressive": (1.5, 2.5), "steep": (1.4, 2.2), "flat": (0.65, 0.85)}

@@ -73,6 +73,7 @@ def test_an_mf4_trace_is_written_from_its_part_log_and_a_killed_writer_leaves_th
     assert convert_trace(part, tmp_path / "killed.mf4") == len(kept)
 
 
+@pytest.mark.bus
 def test_a_run_writes_timeseries_mf4_with_physical_signals_and_units(tmp_path):
     from asammdf import MDF
 

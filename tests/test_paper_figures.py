@@ -1,4 +1,4 @@
-"""The reference paper's results, reproduced by the offline closed loop (README, "Results")."""
+"""The reference paper's results, reproduced by the offline closed loop (docs/results.md)."""
 
 import pytest
 from conftest import summary_of

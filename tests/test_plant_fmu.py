@@ -71,6 +71,7 @@ def bus_summary(tmp_path, name, *extra):
     return json.loads((out / "summary.json").read_text()), done.stdout
 
 
+@pytest.mark.bus
 def test_on_the_bus_the_fmu_plant_matches_the_native_plant_within_half_a_percent(ours, tmp_path):
     """NEDC 0-200 s at 3x, our HCU: two real-time runs (frames arrive at slightly different plant
     steps in each), so within 0.5 %, not bit for bit."""
@@ -84,6 +85,7 @@ def test_on_the_bus_the_fmu_plant_matches_the_native_plant_within_half_a_percent
     assert abs(fmu["soc"]["end"] - native["soc"]["end"]) < 0.005 * native["soc"]["end"]
 
 
+@pytest.mark.bus
 def test_the_harness_runs_on_the_fmu_plant(ours, tmp_path):
     """A selection of the harness (functions, a fault reaction, diagnostics) with the FMU as plant."""
     selection = ["harness/test_functions.py::test_launch_from_standstill_reaches_the_target_speed",

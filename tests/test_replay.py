@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
+
 ROOT = Path(__file__).resolve().parents[1]
 ISG_HIL = [sys.executable, "-m", "isg_hil.cli"]
 TOLERANCES = ["--tol", "IsgTorqueRequest=5", "--tol", "EngineTorqueRequest=5", "--tol", "DriverDemandTorque=5",

@@ -5,7 +5,7 @@ would (`isg-hil run --cycle nedc --repeat 5 --time-scale 10 --trace soak.log`) a
 its own summary and trace: resident memory of the plant, HCU and relay processes grows by at most
 5 % after the first cycle; every frame the summary counts as sent (by the plant) or received (from
 the HCU) is in the trace, none lost; the SoC balances over the five cycles as it does offline.
-The figures go to `soak.json` beside the run and are printed (README, "The bus").
+The figures go to `soak.json` beside the run and are printed (docs/bus.md, "Soak").
 """
 
 import json

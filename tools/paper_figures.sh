@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduce the README's figures and tables: runs in runs/paper/, figures in docs/figures/.
+# Reproduce the figures and tables of docs/results.md: runs in runs/paper/, figures in docs/figures/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ISG=${ISG_HIL:-.venv/bin/isg-hil}
@@ -22,7 +22,7 @@ for run in fig9_pi_reg3 fig10_pi_off fig21_lookahead_reg3; do
 done
 "$ISG" plot "$out/nedc_torquesplit" --baseline "$out/base13" --out "$out/nedc_torquesplit" >/dev/null
 cp "$out/nedc_torquesplit/operating_points.png" docs/figures/fig23_operating_points.png
-# the same on the WLTC class 3b (README, "The paper's open questions, answered")
+# the same on the WLTC class 3b (docs/results.md, "The paper's open questions, answered")
 sim wltc_pi_reg3 --cycle wltc3b --driver pi --regen reg3
 sim wltc_pi_off --cycle wltc3b --driver pi --regen off
 sim wltc_lookahead_reg3 --cycle wltc3b
@@ -31,7 +31,7 @@ sim wltc_torquesplit --cycle wltc3b --repeat 3
 .venv/bin/python tools/wltc_tables.py "$out" > "$out/wltc_tables.md"
 "$ISG" study lookahead --out "$out/lookahead" > "$out/lookahead.txt"
 cp "$out/lookahead/lookahead.png" docs/figures/lookahead_study.png
-# the DP bound beside the rule-based HCU, and Table 3 extended (README, "How far the rule-based HCU is from the optimum")
+# the DP bound beside the rule-based HCU, and Table 3 extended (docs/results.md, "How far the rule-based HCU is from the optimum")
 "$ISG" optimal --cycle nedc --out "$out/optimal_nedc" > "$out/optimal_nedc.txt"
 "$ISG" optimal --cycle wltc3b --out "$out/optimal_wltc3b" > "$out/optimal_wltc3b.txt"
 cp "$out/optimal_nedc/optimal.png" docs/figures/dp_nedc.png

@@ -1,4 +1,4 @@
-"""Table 3 extended (README): fuel of base16, base13, stop-start, the rule-based torque split, the
+"""Table 3 extended (docs/results.md): fuel of base16, base13, stop-start, the rule-based torque split, the
 ECMS HCU and the DP bound, on the NEDC and the WLTC class 3b, SoC-balanced. Prints markdown.
 
 SoC balance: the hybrids with an HCU (rule-based, ECMS) run the cycle N times in series (NEDC 5,

@@ -1,4 +1,4 @@
-"""Print the README's WLTC figures from the runs that tools/paper_figures.sh made in runs/paper/:
+"""Print the WLTC figures of docs/results.md from the runs that tools/paper_figures.sh made in runs/paper/:
 the figures 9/10/21 switch counts (a markdown table) and why the hybrid saves less there (mean brake
 efficiency and fuel at zero output, from the 20 Hz timeseries). Table 3 on the WLTC is
 tools/table3_extended.py's."""
@@ -31,7 +31,7 @@ for name, label, nedc in [("wltc_pi_reg3", "conventional PI, REG3 (as fig. 9)", 
           f"{s['speed_error_kmh']['rms']:.2f} km/h | {s['speed_error_kmh']['outside_tolerance_s']:.1f} s | "
           f"{n['pedal']['switches']} switches |")
 print()
-# why the hybrid saves less on the WLTC (README): fuel burnt at zero output and mean brake efficiency
+# why the hybrid saves less on the WLTC (docs/results.md): fuel burnt at zero output and mean brake efficiency
 for name in ("base13", "wltc_base13", "nedc_torquesplit", "wltc_torquesplit"):
     with (runs / name / "timeseries.csv").open() as f:
         rows = list(csv.DictReader(f))

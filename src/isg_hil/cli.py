@@ -174,7 +174,7 @@ def cmd_optimal(args) -> int:
           f"{bound.soc[-1]:.3f}, DP in {bound.wall_s:.1f} s ({len(bound.t)} steps of {bound.step_s:g} s x "
           f"{bound.soc_points} SoC points of {bound.soc_step:g} x {bound.controls + 1} ISG torques)")
     print(f"rule-based HCU on the same cycle: {rule['fuel']['grams']:.1f} g ({rule['fuel']['l_per_100km']:.3f} L/100 km), "
-          f"SoC {rule['soc']['start']:.3f} -> {rule['soc']['end']:.3f} (not SoC-balanced: see README, Table 3 extended)")
+          f"SoC {rule['soc']['start']:.3f} -> {rule['soc']['end']:.3f} (not SoC-balanced: see docs/results.md, Table 3 extended)")
     again = replay(bound)
     print(f"the optimum replayed in the closed loop (oracle HCU, REG1 blending): {again.fuel_g:.1f} g, SoC -> "
           f"{again.soc_end:.3f}; the DP to that SoC: {again.bound_at_soc_end_g:.1f} g; replay {again.gap_pct:+.2f} %")

@@ -64,7 +64,7 @@ def kinetic_energy_given_up(v_m_s: np.ndarray, mass_kg: float, hysteresis_m_s: f
 
 
 def summarise(result, mass_kg: float, fuel_density_kg_per_L: float, cycle_name: str, repeat: int) -> dict:
-    """`summary.json` of a run (see the README for the definitions)."""
+    """`summary.json` of a run (docs/results.md has the definitions)."""
     r = result
     dt = r.cycle_s
     v_t, v = r.v_target * 3.6, r.v * 3.6

@@ -8,7 +8,7 @@ this package registers) exactly as it would open vcan0, so the HCU process needs
 
 It replaced python-can-remote's websocket server, which relayed every frame through Python-level
 websocket (un)masking and cost more CPU than the plant itself (measured: 50 % of a core at time
-scale 3); see the README for the figures of both.
+scale 3); docs/bus.md has the figures of both.
 
 It also serves socketcand's raw mode (`isg_hil.bus.socketcand`) on a port of its own, so a client
 with only python-can (`interface="socketcand"`) or any socketcand client (a firmware HCU built for

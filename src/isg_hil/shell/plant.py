@@ -51,7 +51,7 @@ from isg_hil.records import as_dataclass
 from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame, send_frames
 from isg_hil.signals import VehicleStatus
 
-SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (README, "The bus")
+SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (docs/bus.md)
 
 
 STALL_RECORDED_S = 1e-3           # an event this late (wall time) or later is recorded as a bench stall

@@ -186,7 +186,7 @@ def target_switches(cycle_name: str, regen: str = "reg3", ecus=None, sample_s: f
 
 
 def write_outputs(rows: list[dict], best: list[dict], references: dict, out: Path) -> list[Path]:
-    """lookahead.csv (every point), best.csv (the choices), best.md (the README table)."""
+    """lookahead.csv (every point), best.csv (the choices), best.md (the table of docs/results.md)."""
     from isg_hil.sweeps import write_table
 
     out.mkdir(parents=True, exist_ok=True)
