@@ -24,13 +24,16 @@ def cruise(bench):
 
 def reaction_deadline(run, requirements, peer_cycle_s: float) -> float:
     """Simulated seconds from the fault to the HCU's reaction: the peer's timeout, the HCU's own
-    reaction cycles, and one frame of measurement slack per unit of time scale."""
-    r = requirements["reaction"]
-    return r["timeout_cycles"] * peer_cycle_s + r["reaction_cycles"] * 0.01 + 0.01 + 0.001 * run.process.time_scale
+    reaction cycles and one more (the cycle that sees it), and 1 ms of measurement slack per unit of
+    time scale. The cycles are the DBC's (GenMsgCycleTime)."""
+    r, hcu_cycle_s = requirements["reaction"], run.view.contract.hcu_cycle_s
+    return (r["timeout_cycles"] * peer_cycle_s + (r["reaction_cycles"] + 1) * hcu_cycle_s
+            + 0.001 * run.process.time_scale)
 
 
-def assert_isg_stopped_and_resumed(run, requirements, handle, peer_cycle_s: float, req: str):
+def assert_isg_stopped_and_resumed(run, requirements, handle, message: str, req: str):
     view, r = run.view, requirements["reaction"]
+    peer_cycle_s = view.contract.by_name[message].cycle_s
     run.sleep(max(0.0, handle.on_s + FAULT_LENGTH * peer_cycle_s - run.now()) + r["recovery_s"] + 0.3)
     assert handle.off_s is not None, f"{req}: the fault did not end by itself after {FAULT_LENGTH} frames"
     mcu = view.table("HCU_McuCommand", handle.on_s, run.now())
@@ -53,7 +56,7 @@ def assert_isg_stopped_and_resumed(run, requirements, handle, peer_cycle_s: floa
 def test_a_silent_peer_stops_the_isg_until_it_is_back(bench, requirements, message):
     run = cruise(bench)
     handle = run.inject("drop", message, frames=FAULT_LENGTH)
-    assert_isg_stopped_and_resumed(run, requirements, handle, 0.01, "REQ-FLT-1")
+    assert_isg_stopped_and_resumed(run, requirements, handle, message, "REQ-FLT-1")
 
 
 @pytest.mark.requirement("REQ-FLT-2", "frames with a wrong CRC or a frozen alive counter count as missing")
@@ -61,7 +64,7 @@ def test_a_silent_peer_stops_the_isg_until_it_is_back(bench, requirements, messa
 def test_corrupt_crcs_and_frozen_counters_of_a_peer_are_not_used(bench, requirements, kind, message):
     run = cruise(bench)
     handle = run.inject(kind, message, frames=FAULT_LENGTH)
-    assert_isg_stopped_and_resumed(run, requirements, handle, 0.01, "REQ-FLT-2")
+    assert_isg_stopped_and_resumed(run, requirements, handle, message, "REQ-FLT-2")
 
 
 @pytest.mark.requirement("REQ-FLT-3", "implausible values and wrong frame lengths count as missing")
@@ -72,7 +75,7 @@ def test_corrupt_crcs_and_frozen_counters_of_a_peer_are_not_used(bench, requirem
 def test_implausible_values_and_wrong_lengths_are_not_used(bench, requirements, kind, message, params):
     run = cruise(bench)
     handle = run.inject(kind, message, frames=FAULT_LENGTH, **params)
-    assert_isg_stopped_and_resumed(run, requirements, handle, 0.01, "REQ-FLT-3")
+    assert_isg_stopped_and_resumed(run, requirements, handle, message, "REQ-FLT-3")
 
 
 @pytest.mark.requirement("REQ-FLT-4", "a late peer frame within the timeout causes no reaction")
@@ -112,7 +115,8 @@ def test_a_disconnected_hcu_is_detected_by_the_plant_and_recovers(bench, require
     run.sleep(1.0)
     summary = run.stop()
     bus, r = summary["bus"], requirements["reaction"]
-    deadline = r["timeout_cycles"] * 0.01 + 0.0105        # 3 HCU cycles and the cycle that notices it
+    hcu_cycle_s = run.view.contract.hcu_cycle_s
+    deadline = (r["timeout_cycles"] + 1.05) * hcu_cycle_s   # 3 HCU cycles and the cycle that notices it
     entered = [e for e in bus["safe_state_events"] if e[0] >= handle.on_s - 1e-6]
     assert bus["timeouts"] >= 1 and entered, "REQ-FLT-6: the plant-side ECUs did not detect the lost HCU"
     assert entered[0][0] - handle.on_s <= deadline, (

@@ -49,7 +49,7 @@ def test_with_the_contactor_open_the_isg_rests_and_the_engine_keeps_running(benc
     bms = run.view.table("BMS_Status", 0.0, 25.0)
     t_open = first_time(bms["t"], bms["ContactorClosed"] == 0)
     run.require(t_open is not None and t_open < 1.2, "the BMS reports its contactor open")
-    settle = t_open + requirements["reaction"]["reaction_cycles"] * 0.01 + 0.02
+    settle = t_open + (requirements["reaction"]["reaction_cycles"] + 2) * run.view.contract.hcu_cycle_s
     mcu = run.view.table("HCU_McuCommand", settle, 25.0)
     bad = (mcu["IsgTorqueRequest"] != 0.0) | (mcu["IsgMode"] == IsgMode.CRANK)
     assert not bad.any(), (f"REQ-FUN-3: ISG torque {mcu['IsgTorqueRequest'][bad][0]:.1f} N m (mode "

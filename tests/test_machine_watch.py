@@ -74,8 +74,8 @@ def test_safe_state_events_are_put_down_to_the_stall_that_preceded_them():
 
 
 def test_a_starved_hcu_is_named_only_beyond_the_limit():
-    assert hcu_starved([("s", [(1.0, 1.2, 3.9)])], 5.0, 2.0) is None       # limit 4 ms at 5x
-    line = hcu_starved([("s", [(1.0, 1.2, 3.9)]), ("t", [(2.0, 2.5, 12.5)])], 5.0, 2.0)
+    assert hcu_starved([("s", [(1.0, 1.2, 3.9)])], 5.0, 2.0, 0.01) is None       # limit 4 ms at 5x
+    line = hcu_starved([("s", [(1.0, 1.2, 3.9)]), ("t", [(2.0, 2.5, 12.5)])], 5.0, 2.0, 0.01)
     assert line.startswith("inconclusive: the HCU under test waited 12.5 ms") and "scenario t" in line
 
 
@@ -120,8 +120,8 @@ def test_a_relay_that_waited_for_a_cpu_is_a_bench_overrun():
     from isg_hil.testing.plugin import bench_overrun
 
     clean = [("s", {"bus": {"bench_stalls": [[1.0, 1.0, 3.0]]}})]
-    assert bench_overrun(clean, 5.0, 2.0) is None                                  # 3 ms < 4 ms at 5x
-    line = bench_overrun(clean, 5.0, 2.0, relay_waits=[("s", [(2.0, 2.1, 6.5)])])
+    assert bench_overrun(clean, 5.0, 2.0, 0.01) is None                                  # 3 ms < 4 ms at 5x
+    line = bench_overrun(clean, 5.0, 2.0, 0.01, relay_waits=[("s", [(2.0, 2.1, 6.5)])])
     assert line.startswith("inconclusive: the bench overran by 6.5 ms at t = 2.00 s") and "relay" in line
 
 

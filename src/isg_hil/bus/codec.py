@@ -227,6 +227,8 @@ class BusContract:
         if missing:
             raise ContractError(f"{path}: no signal carries {', '.join(sorted(missing))}")
         self.by_id = {c.frame_id: c for c in self.commands + self.status}
+        # the HCU's cycle: the shortest GenMsgCycleTime of its command messages
+        self.hcu_cycle_s: float = min(c.cycle_s for c in self.commands) if self.commands else 0.0
         self.by_name = {c.name: c for c in self.commands + self.status}
         self.diagnostics = _diagnostic_ids(path, diagnostic)
         self.diagnostic_names = {m.frame_id: m.name for m in diagnostic}

@@ -43,6 +43,7 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import shutil
@@ -162,6 +163,11 @@ class HilSession:
     def option(self, name):
         return self.config.getoption(name)
 
+    @property
+    def hcu_cycle_s(self) -> float:
+        """The HCU's cycle, from the DBC (the GenMsgCycleTime of its command messages)."""
+        return self.contract.hcu_cycle_s
+
 
 def _harness_file(config, name: str) -> Path:
     candidates = [Path("harness") / name, Path(config.rootpath) / "harness" / name]
@@ -224,7 +230,7 @@ def hil(pytestconfig):
     if handle.relay_pid:                       # the relay is part of the bench: its CPU waits are the bench's
         from isg_hil.realtime.schedstat import RunQueueWatch
 
-        counted = _wait_counted_ms(pytestconfig, opt("time_scale"), "max_stall_hcu_cycles")
+        counted = _wait_counted_ms(pytestconfig, opt("time_scale"), "max_stall_hcu_cycles", contract.hcu_cycle_s)
         session.relay_watch = RunQueueWatch(handle.relay_pid, min_wait_ms=counted).start()
         stack.callback(session.relay_watch.stop)
     yield session
@@ -374,7 +380,7 @@ class HarnessBench:
                                                                           hil.option("dbc"), hil.option("ecus")))
             environment = {**hil.environment, "ISG_HIL_TIME_SCALE": repr(scale),
                            "ISG_HIL_HCU_MEMORY": str(out / "hcu-fault-memory.json")}
-            counted = _wait_counted_ms(hil.config, scale, "max_hcu_wait_hcu_cycles")
+            counted = _wait_counted_ms(hil.config, scale, "max_hcu_wait_hcu_cycles", hil.hcu_cycle_s)
 
             def starter(restarts: int = 0):
                 log = out / ("hcu.log" if not restarts else f"hcu-{restarts + 1}.log")
@@ -451,9 +457,9 @@ def bench(hil, request):
     started = time.monotonic()
     yield harness
     harness.close()
-    report = getattr(request.node, "_isg_hil_call_report", None)
-    overrun = getattr(request.node, "_isg_hil_overrun", None)
-    request.node._isg_hil_overrun = None
+    verdict = request.node.stash.setdefault(VERDICT_KEY, Verdict())
+    report, overrun = verdict.call_report, verdict.overrun
+    verdict.overrun = None
     reason = overrun or ""
     if overrun:
         outcome = "starved" if overrun.startswith(HCU_STARVED) else "overran"
@@ -468,7 +474,7 @@ def bench(hil, request):
     keep = outcome in ("failed", "overran", "starved", "error")
     traces = [str(r.trace) for r in harness.runs]
     marker = request.node.get_closest_marker("requirement")
-    request.node._isg_hil_result = {       # the protocol below puts it on the teardown report
+    verdict.result = {                     # the protocol below puts it on the teardown report
         "nodeid": request.node.nodeid,
         "test": request.node.name, "requirement": marker.args[0] if marker and marker.args else "",
         "text": marker.args[1] if marker and len(marker.args) > 1 else "",
@@ -480,6 +486,18 @@ def bench(hil, request):
 
 
 BENCH_KEY = pytest.StashKey[HarnessBench]()
+
+
+@dataclass
+class Verdict:
+    """What the harness holds of one test (on `item.stash`): the call report of its last attempt, the
+    bench overrun or HCU starvation that voids it, and its row of the report."""
+    call_report: object = None
+    overrun: str | None = None
+    result: dict | None = None
+
+
+VERDICT_KEY = pytest.StashKey[Verdict]()
 
 
 @pytest.fixture
@@ -516,15 +534,14 @@ def _bench_limits(config) -> dict:
     return config.stash[LIMITS_KEY]
 
 
-def _wait_counted_ms(config, time_scale: float, key: str, hcu_cycle_s: float = 0.01) -> float:
+def _wait_counted_ms(config, time_scale: float, key: str, hcu_cycle_s: float) -> float:
     """The per-sample wait that counts towards the `[bench]` limit `key` (realtime.schedstat)."""
     from isg_hil.realtime.schedstat import counted_wait_ms
 
     return counted_wait_ms(_bench_limits(config)[key] * hcu_cycle_s / time_scale * 1e3)
 
 
-def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float = 0.01,
-                  relay_waits=()):
+def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float, relay_waits=()):
     """The worst bench stall of these runs at or beyond the limit, as one line, or None: a plant step
     that late (`bus.bench_stalls` of each summary) or the relay waiting that long for a CPU
     (`relay_waits`: (scenario, [(t_from, t_to, ms), ...]) per run)."""
@@ -544,7 +561,7 @@ def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu
             f"(limit {limit_ms:.1f} ms: {max_stall_hcu_cycles:g} HCU cycle(s) at time scale {time_scale:g})")
 
 
-def hcu_starved(waits, time_scale: float, max_wait_hcu_cycles: float, hcu_cycle_s: float = 0.01):
+def hcu_starved(waits, time_scale: float, max_wait_hcu_cycles: float, hcu_cycle_s: float):
     """The longest run-queue wait of the HCU under test at or beyond the limit, as one line, or None.
 
     `waits`: (scenario, [(t_from, t_to, wait_ms), ...]) per run, from `BenchRun.hcu_waits`."""
@@ -578,7 +595,7 @@ def pytest_runtest_protocol(item, nextitem):
         if overrun is None:
             break
         overruns.append(overrun)
-    result = getattr(item, "_isg_hil_result", None)
+    result = item.stash.setdefault(VERDICT_KEY, Verdict()).result
     for report in reports:
         if report.when == "teardown":                # JUnit takes a test's properties from its teardown
             report.user_properties.append(("attempts", attempt))
@@ -602,20 +619,22 @@ def pytest_runtest_makereport(item, call):
     report = outcome.get_result()
     if report.when != "call":
         return
-    item._isg_hil_call_report = report
+    verdict = item.stash.setdefault(VERDICT_KEY, Verdict())
+    verdict.call_report = report
     harness = item.stash.get(BENCH_KEY, None)
     if harness is None:
         return
     limits = _bench_limits(item.config)
     scale = harness.hil.time_scale
     relay = harness.hil.relay_watch
+    cycle_s = harness.hil.hcu_cycle_s
     overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"],
-                             relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs])
+                             cycle_s, relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs])
                or hcu_starved([(r.scenario, r.hcu_waits()) for r in harness.runs], scale,
-                              limits["max_hcu_wait_hcu_cycles"]))
+                              limits["max_hcu_wait_hcu_cycles"], cycle_s))
     if overrun is not None and report.failed:
         report.isg_hil_overrun = overrun            # the protocol above runs the test again
-        item._isg_hil_overrun = overrun
+        verdict.overrun = overrun
     elif overrun is not None:
         item.user_properties.append(("bench_overrun_passed", overrun))
     marker = item.get_closest_marker("requirement")
@@ -647,9 +666,10 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         table.add_row(r["requirement"], r["test"], r["scenarios"],
                       f"[{style.get(outcome, 'yellow')}]{shown.get(outcome, outcome)}[/]", str(r["attempts"]),
                       f"{r['seconds']:.1f}", "\n".join(r["traces"]))
-    console = Console(file=terminalreporter._tw._file if hasattr(terminalreporter._tw, "_file") else None,
-                      width=max(100, terminalreporter._tw.fullwidth))
-    console.print(table)
+    text, tty = io.StringIO(), bool(terminalreporter.isatty)
+    Console(file=text, width=max(100, shutil.get_terminal_size().columns), force_terminal=tty,
+            color_system="standard" if tty else None).print(table)
+    terminalreporter.write(text.getvalue())
     for r in results:
         if r["reason"]:
             terminalreporter.write_line(f"{r['test']}: {r['reason']}")
