@@ -67,3 +67,27 @@ def test_the_readme_is_a_user_s_document():
     assert len(text.splitlines()) <= 200
     diary = re.findall(r"\b(?:20\d\d-\d\d-\d\d|today|yesterday|this session|[0-9a-f]{7,40})\b", text, flags=re.I)
     assert not diary, diary
+
+
+def test_benchmarks_md_holds_the_table_the_benchmark_writes():
+    """BENCHMARKS.md's table is `isg-hil benchmark --quick --markdown BENCHMARKS.md`'s: between its
+    markers, one row per figure the code defines, in its order (a figure added and not rerun fails)."""
+    from isg_hil import benchmarks
+
+    text = (ROOT / "BENCHMARKS.md").read_text()
+    assert benchmarks.BEGIN in text and benchmarks.END in text
+    block = text.split(benchmarks.BEGIN, 1)[1].split(benchmarks.END, 1)[0]
+    rows = [line.split("|")[1].strip() for line in block.splitlines() if line.startswith("| ")][1:]
+    assert rows == [name for name, *_ in benchmarks.ROWS]
+    assert "Machine: " in block
+
+
+def test_the_markdown_table_replaces_only_what_lies_between_its_markers(tmp_path):
+    from isg_hil import benchmarks
+
+    page = tmp_path / "B.md"
+    page.write_text(f"# before\n\n{benchmarks.BEGIN}\nold table\n{benchmarks.END}\n\n## after\n")
+    benchmarks.write_markdown(page, {"quick": True, "codec_encode_us": 0.7, "codec_baseline_strict_encode_us": 1.0})
+    text = page.read_text()
+    assert text.startswith("# before\n\n") and text.endswith("## after\n") and "old table" not in text
+    assert "| encode per frame | 0.7 us | 1 us | 0.70 |" in text

@@ -602,9 +602,64 @@ def print_table(figures: dict) -> None:
     print(f"note: {figures['offline_note']}; {figures['sweep_note']}; {figures['bench_note']}")
 
 
+BEGIN, END = "<!-- isg-hil benchmark --markdown: begin -->", "<!-- isg-hil benchmark --markdown: end -->"
+NOTES = ("offline_note", "sweep_note", "bench_note", "diag_note", "fmu_note")
+
+
+def machine() -> str:
+    """The machine, once: CPU model and count, memory, OS, Python."""
+    import os
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    memory = ""
+    try:
+        kib = int(next(line.split()[1] for line in Path("/proc/meminfo").read_text().splitlines()
+                       if line.startswith("MemTotal")))
+        memory = f", {kib / 2**20:.0f} GiB"
+    except (OSError, StopIteration, ValueError):
+        pass
+    return (f"{os.cpu_count()} x {cpu}{memory}; {platform.system()} {platform.release()}; "
+            f"Python {platform.python_version()}")
+
+
+def markdown(figures: dict) -> str:
+    """The generated part of BENCHMARKS.md: the machine, the table of ratios, what each group ran."""
+    lines = [BEGIN, "", f"Machine: {machine()}. Run: `isg-hil benchmark{' --quick' if figures['quick'] else ''}`"
+             f"{'' if not figures.get('only') else ' --only ' + figures['only']}.", "",
+             "| figure | ours | baseline | ours / baseline |", "|---|---:|---:|---:|"]
+    for name, key, base, unit in ROWS:
+        if key not in figures:
+            continue
+        ours, b = figures[key], figures.get(base) if base else None
+        lines.append(f"| {name} | {_shown(ours)} {unit} | {'-' if b is None else f'{_shown(b)} {unit}'} | "
+                     f"{'-' if not b else f'{ours / b:.2f}'} |".replace("  |", " |"))
+    lines += ["", *(f"- {figures[k]}" for k in NOTES if k in figures), "", END]
+    return "\n".join(lines) + "\n"
+
+
+def write_markdown(path: Path, figures: dict) -> None:
+    """Put the generated part into `path` between its markers (the rest of the file is kept), or
+    write a file that is only that part."""
+    text = path.read_text() if path.exists() else ""
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        text = head + markdown(figures) + rest.split(END, 1)[1].lstrip("\n")
+    else:
+        text = markdown(figures)
+    path.write_text(text)
+
+
 def main(args) -> int:
     figures = run_all(args.quick, getattr(args, "only", None))
+    figures["only"] = getattr(args, "only", None)
     print_table(figures)
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")
+    if getattr(args, "markdown", None):
+        write_markdown(args.markdown, figures)
     return 0

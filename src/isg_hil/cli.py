@@ -295,6 +295,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("benchmark", help="benchmarks: our figures next to baselines measured in the same run")
     p.add_argument("--quick", action="store_true", help="a short run (under a minute)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
+    p.add_argument("--markdown", type=Path, default=None, metavar="FILE",
+                   help="write the table as markdown into FILE, between its markers if it has them (BENCHMARKS.md)")
     p.add_argument("--only", choices=BENCHMARK_GROUPS,
                    default=None, help="run one group of figures (bench: the bus bench's CPU per simulated second)")
     parser.set_defaults(handlers={"simulate": cmd_simulate, "plot": cmd_plot, "benchmark": cmd_benchmark, "compile": cmd_compile, "sweep": cmd_sweep,
