@@ -92,3 +92,16 @@ def test_numerics_a_10ms_plant_step_agrees_within_one_percent():
         assert coarse["energy_kJ"][key] == pytest.approx(fine["energy_kJ"][key], rel=0.01), key
     assert coarse["fuel"]["grams"] == pytest.approx(fine["fuel"]["grams"], rel=0.001)
     assert coarse["soc"]["end"] == pytest.approx(fine["soc"]["end"], abs=0.001)
+
+
+def test_the_tables_of_docs_results_md_are_what_the_code_computes():
+    """docs/results.md's generated tables (figures 9/10/21, the whole NEDC, Table 1, figure 7,
+    Table 3) are what `python -m isg_hil.studies.paper_tables --write docs/results.md` writes now."""
+    from pathlib import Path
+
+    from isg_hil.studies import paper_tables
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "results.md"
+    text = page.read_text()
+    assert all(paper_tables.block(text, name) is not None for name in paper_tables.TABLES)
+    assert paper_tables.differing(text) == [], "run: python -m isg_hil.studies.paper_tables --write docs/results.md"

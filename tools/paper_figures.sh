@@ -36,4 +36,5 @@ cp "$out/lookahead/lookahead.png" docs/figures/lookahead_study.png
 "$ISG" optimal --cycle wltc3b --out "$out/optimal_wltc3b" > "$out/optimal_wltc3b.txt"
 cp "$out/optimal_nedc/optimal.png" docs/figures/dp_nedc.png
 .venv/bin/python tools/table3_extended.py > "$out/table3_extended.md"
+.venv/bin/python -m isg_hil.studies.paper_tables --write docs/results.md
 echo "runs in $out, figures in docs/figures, WLTC tables in $out/wltc_tables.md, the look-ahead study in $out/lookahead"
