@@ -33,20 +33,38 @@ def test_every_page_has_commands():
     assert all(commands(p) for p in PAGES if p.name != "vcan.md")
 
 
+def run_as_written(where: str, line: str) -> None:
+    must_fail = line.startswith("! ")
+    command = line[2:] if must_fail else line
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", command], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+    if must_fail:
+        assert proc.returncode != 0, f"{where}: expected to fail: {command}"
+    else:
+        # `| head` closes the pipe early: that SIGPIPE (141) is the reader's choice, not a failure
+        ok = proc.returncode == 0 or ("| head" in command and proc.returncode == 141)
+        assert ok, f"{where}: {command}\n{proc.stdout[-1500:]}\n{proc.stderr[-1500:]}"
+
+
 @pytest.mark.bus
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_the_commands_of_a_page_run_as_written(page):
     for line in commands(page):
-        must_fail = line.startswith("! ")
-        command = line[2:] if must_fail else line
-        proc = subprocess.run(["bash", "-o", "pipefail", "-c", command], cwd=ROOT, capture_output=True, text=True,
-                              timeout=600)
-        if must_fail:
-            assert proc.returncode != 0, f"{page.name}: expected to fail: {command}"
-        else:
-            # `| head` closes the pipe early: that SIGPIPE (141) is the reader's choice, not a failure
-            ok = proc.returncode == 0 or ("| head" in command and proc.returncode == 141)
-            assert ok, f"{page.name}: {command}\n{proc.stdout[-1500:]}\n{proc.stderr[-1500:]}"
+        run_as_written(page.name, line)
+
+
+@pytest.mark.bus
+def test_the_readme_s_tour_runs_as_written():
+    """Every command of the README's sh blocks after its first (the two fresh-machine commands, which are
+    CI itself) runs as written from the repository root."""
+    tour = commands(ROOT / "README.md")[2:]
+    assert tour
+    try:
+        for line in tour:
+            run_as_written("README.md", line)
+    finally:
+        for path in (ROOT / "runs").glob("tour-*"):
+            shutil.rmtree(path, ignore_errors=True)
 
 
 def readme_commands() -> list[str]:
