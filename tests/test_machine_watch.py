@@ -187,3 +187,20 @@ def test_the_host_s_steal_is_the_share_of_all_cpu_time_it_took(tmp_path, monkeyp
     clock.start()
     clock.stop()
     assert clock.steal_pct is None                                           # said as unknown, not as 0
+
+
+def test_the_result_table_says_whether_this_run_failed_each_dtc():
+    """The HCU's fault memory outlives a run: a DTC confirmed in an earlier run is shown as such."""
+    from isg_hil.rundir import _bus_rows
+
+    dtcs = [{"dtc": "U0100-87", "status": 0x28, "bits": ["confirmedDTC", "testFailedSinceLastClear"]},
+            {"dtc": "U0111-87", "status": 0x2F, "bits": ["testFailed", "testFailedThisOperationCycle", "pendingDTC",
+                                                         "confirmedDTC", "testFailedSinceLastClear"]},
+            {"dtc": "U0110-87", "status": 0x2E, "bits": ["testFailedThisOperationCycle", "pendingDTC", "confirmedDTC",
+                                                         "testFailedSinceLastClear"]},
+            {"dtc": "U0101-87", "status": 0x50, "bits": ["testNotCompletedSinceLastClear"]}]
+    bus = {"time_scale": 1.0, "interface": "embedded", "timeouts": 0, "safe_state_s": 0.0, "e2e_errors": 0,
+           "safe_state_events": [], "bench_stalls": [], "hcu_dtcs": {"dtcs": dtcs}}
+    shown = dict(_bus_rows(bus))["HCU DTCs at the end (read over UDS)"]
+    assert shown == ("U0100-87 confirmed (not failed in this run), U0111-87 confirmed (failing now), "
+                     "U0110-87 confirmed (failed in this run)")

@@ -84,14 +84,23 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
         rows.append(("CPU taken by the host (steal)", f"{bus['host_steal_pct']:.1f} % of the machine's CPU time"))
     if bus.get("hcu_dtcs") is not None:
         held = bus["hcu_dtcs"]
-        text = held.get("error") or ", ".join(
-            f"{d['dtc']} {'confirmed' if 'confirmedDTC' in d['bits'] else 'pending' if 'pendingDTC' in d['bits'] else 'stored'}"
-            for d in held["dtcs"] if {'confirmedDTC', 'pendingDTC', 'testFailed'} & set(d["bits"])) or "none"
+        text = held.get("error") or ", ".join(_dtc_shown(d) for d in held["dtcs"]
+                                              if {"confirmedDTC", "pendingDTC", "testFailed"} & set(d["bits"])) or "none"
         rows.append(("HCU DTCs at the end (read over UDS)", text))
     for name, m in bus.get("memory", {}).get("processes", {}).items():
         growth = f", {m['growth_pct']:+.1f} % after the first cycle" if "growth_pct" in m else ""
         rows.append((f"memory: {name}", f"{m['max_MB']:.0f} MB max{growth}"))
     return rows
+
+
+def _dtc_shown(d: dict) -> str:
+    """A DTC as the result table shows it, with whether this run failed it: the HCU's memory is kept
+    across runs, and an HCU start is an operation cycle (testFailedThisOperationCycle)."""
+    bits = set(d["bits"])
+    held = "confirmed" if "confirmedDTC" in bits else "pending" if "pendingDTC" in bits else "stored"
+    when = ("failing now" if "testFailed" in bits else "failed in this run" if "testFailedThisOperationCycle" in bits
+            else "not failed in this run")
+    return f"{d['dtc']} {held} ({when})"
 
 
 def _plant_rows(plant: dict | None) -> list[tuple[str, str]]:
