@@ -574,6 +574,18 @@ def _shown(value: float) -> str:
     return f"{value:,.1f}" if abs(value) >= 10 else f"{value:.3g}"
 
 
+def shown_rows(figures: dict) -> list[tuple[str, str, str, str]]:
+    """The rows of ROWS this run measured, as shown: figure, ours, baseline, ours / baseline."""
+    rows = []
+    for name, key, base, unit in ROWS:
+        if key not in figures:
+            continue
+        ours, b = figures[key], figures.get(base) if base else None
+        rows.append((name, f"{_shown(ours)} {unit}".strip(), "-" if b is None else f"{_shown(b)} {unit}".strip(),
+                     "-" if not b else f"{ours / b:.2f}"))
+    return rows
+
+
 def print_table(figures: dict) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -581,13 +593,8 @@ def print_table(figures: dict) -> None:
     table = Table(title=f"isg-hil benchmark ({'quick' if figures['quick'] else 'full'}) on {figures['machine']}")
     for col in ("figure", "ours", "baseline", "ours / baseline"):
         table.add_column(col, justify="left" if col == "figure" else "right")
-    for name, key, base, unit in ROWS:
-        if key not in figures:
-            continue
-        ours = figures[key]
-        b = figures.get(base) if base else None
-        table.add_row(name, f"{_shown(ours)} {unit}", "-" if b is None else f"{_shown(b)} {unit}",
-                      "-" if not b else f"{ours / b:.2f}")
+    for row in shown_rows(figures):
+        table.add_row(*row)
     Console().print(table)
     if "rt_500us_steps" not in figures or "sweep_n" not in figures:
         print("note: " + "; ".join(figures[k] for k in ("offline_note", "sweep_note", "bench_note", "diag_note",
@@ -632,12 +639,7 @@ def markdown(figures: dict) -> str:
     lines = [BEGIN, "", f"Machine: {machine()}. Run: `isg-hil benchmark{' --quick' if figures['quick'] else ''}`"
              f"{'' if not figures.get('only') else ' --only ' + figures['only']}.", "",
              "| figure | ours | baseline | ours / baseline |", "|---|---:|---:|---:|"]
-    for name, key, base, unit in ROWS:
-        if key not in figures:
-            continue
-        ours, b = figures[key], figures.get(base) if base else None
-        lines.append(f"| {name} | {_shown(ours)} {unit} | {'-' if b is None else f'{_shown(b)} {unit}'} | "
-                     f"{'-' if not b else f'{ours / b:.2f}'} |".replace("  |", " |"))
+    lines += [f"| {' | '.join(row)} |" for row in shown_rows(figures)]
     lines += ["", *(f"- {figures[k]}" for k in NOTES if k in figures), "", END]
     return "\n".join(lines) + "\n"
 

@@ -457,7 +457,7 @@ def bench(hil, request):
     started = time.monotonic()
     yield harness
     harness.close()
-    verdict = request.node.stash.setdefault(VERDICT_KEY, Verdict())
+    verdict = _verdict(request.node)
     report, overrun = verdict.call_report, verdict.overrun
     verdict.overrun = None
     reason = overrun or ""
@@ -498,6 +498,10 @@ class Verdict:
 
 
 VERDICT_KEY = pytest.StashKey[Verdict]()
+
+
+def _verdict(item) -> Verdict:
+    return item.stash.setdefault(VERDICT_KEY, Verdict())
 
 
 @pytest.fixture
@@ -595,7 +599,7 @@ def pytest_runtest_protocol(item, nextitem):
         if overrun is None:
             break
         overruns.append(overrun)
-    result = item.stash.setdefault(VERDICT_KEY, Verdict()).result
+    result = _verdict(item).result
     for report in reports:
         if report.when == "teardown":                # JUnit takes a test's properties from its teardown
             report.user_properties.append(("attempts", attempt))
@@ -619,7 +623,7 @@ def pytest_runtest_makereport(item, call):
     report = outcome.get_result()
     if report.when != "call":
         return
-    verdict = item.stash.setdefault(VERDICT_KEY, Verdict())
+    verdict = _verdict(item)
     verdict.call_report = report
     harness = item.stash.get(BENCH_KEY, None)
     if harness is None:
