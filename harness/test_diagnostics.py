@@ -18,9 +18,9 @@ HELD = TEST_FAILED | PENDING | CONFIRMED          # a DTC with any of these bits
 ACTIVE_SESSION = 0xF186
 
 
-def status(uds, code: str) -> int:
-    """The status byte of DTC `code` as the HCU reports it (0x19 0x02 0xFF); 0 when not listed."""
-    return dict(uds.dtcs(0xFF)).get(parse_dtc(code), 0)
+def status(uds, code: str, mask: int = 0xFF) -> int:
+    """The status byte of DTC `code` as the HCU reports it (0x19 0x02 `mask`); 0 when not listed."""
+    return dict(uds.dtcs(mask)).get(parse_dtc(code), 0)
 
 
 def held(uds) -> list[str]:
@@ -45,16 +45,43 @@ def wait_answering(uds, timeout_s: float = 60.0) -> None:
 
 
 def confirmed_within(run, uds, requirements, handle, code: str, window: str, req: str) -> None:
+    """DTC `code` is confirmed inside `window` (seconds after the fault began), not before, not after.
+
+    The HCU evaluates a reading somewhere between the request leaving (`sent`, simulated time) and
+    its answer arriving (`back`): a reading without the confirmed bit proves the confirmation later
+    than `sent`, one with it proves it no later than `back`. The tester reads from the fault's
+    start until it sees the DTC confirmed, but sends none that would straddle the earliest bound;
+    the mask asks for testFailed or confirmed DTCs only, so the answer is one frame. The
+    requirement is broken when a reading proves a bound broken, met when readings prove both
+    bounds held; a bench whose readings were too slow to decide (a late answer on a loaded host)
+    has not judged the HCU, and the test is run again (`run.too_slow`)."""
     lo, hi = requirements["diagnostics"][window]
-    at(run, handle.on_s + lo)
-    early = status(uds, code)
-    assert not early & CONFIRMED, (f"{req}: {code} was confirmed less than {1000 * lo:.0f} ms after "
-                                   f"{handle.fault.describe()} began (status 0x{early:02X}): no debounce")
-    at(run, handle.on_s + hi)
-    late = status(uds, code)
-    assert late & CONFIRMED and late & TEST_FAILED, (
-        f"{req}: {code} not confirmed {1000 * hi:.0f} ms after {handle.fault.describe()} began "
-        f"(status 0x{late:02X}: {' '.join(status_words(late)) or 'not stored'}; held: {held(uds) or 'none'})")
+    earliest, latest = handle.on_s + lo, handle.on_s + hi
+    later_than = None                   # `sent` of the latest reading without the confirmed bit
+    sent = run.now()
+    while True:
+        seen = status(uds, code, TEST_FAILED | CONFIRMED)
+        back = run.now()
+        if seen & CONFIRMED:
+            break
+        later_than = sent
+        if back < earliest < back + (back - sent):
+            at(run, earliest)           # a reading sent now would straddle the bound and prove nothing
+        sent = run.now()
+        if later_than > latest:
+            late = status(uds, code)
+            pytest.fail(f"{req}: {code} not confirmed {1000 * hi:.0f} ms after {handle.fault.describe()} began "
+                        f"(status 0x{late:02X}: {' '.join(status_words(late)) or 'not stored'}; "
+                        f"held: {', '.join(held(uds)) or 'none'})")
+    assert not back < earliest, (f"{req}: {code} was confirmed less than {1000 * lo:.0f} ms after "
+                                 f"{handle.fault.describe()} began (status 0x{seen:02X}): no debounce")
+    assert seen & TEST_FAILED, (f"{req}: {code} confirmed without testFailed while {handle.fault.describe()} "
+                                f"lasts (status 0x{seen:02X}: {' '.join(status_words(seen))})")
+    if later_than is None or later_than < earliest or back > latest:
+        shown = "none" if later_than is None else f"{1000 * (later_than - handle.on_s):.0f} ms"
+        run.too_slow(f"the UDS readings did not decide whether {code} was confirmed {1000 * lo:.0f}-"
+                     f"{1000 * hi:.0f} ms after the fault began (last reading without it sent at {shown}, "
+                     f"the one with it answered at {1000 * (back - handle.on_s):.0f} ms)")
 
 
 @pytest.mark.requirement("REQ-DIA-1", "a clean run sets no DTC")

@@ -37,6 +37,8 @@ CASES = {
               "a gap reaches the receivers' timeout"),
     "dtc_never_confirmed": ("harness/test_diagnostics.py::test_a_silent_peer_sets_its_dtc[BMS_Status]", "REQ-DIA-2",
                             "not confirmed"),
+    "dtc_without_debounce": ("harness/test_diagnostics.py::test_a_silent_peer_sets_its_dtc[BMS_Status]", "REQ-DIA-2",
+                             "no debounce"),
     "clear_kept": ("harness/test_diagnostics.py::test_clear_removes_a_dtc_until_the_fault_returns", "REQ-DIA-4",
                    "still held after 0x14"),
 }

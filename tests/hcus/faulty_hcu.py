@@ -17,6 +17,8 @@ a normal HCU. NAME:
   commanding (the bench keeps time meanwhile: a failure of the HCU, not an overrun of the bench);
 - dtc_never_confirmed: the fault memory needs 255 operation cycles to confirm a DTC (a wrong
   calibration of its confirmation threshold): DTCs stay pending;
+- dtc_without_debounce: a lost-communication DTC is confirmed in the first HCU cycle after the
+  peer's timeout, without the debounce time the specification asks for;
 - clear_kept: 0x14 ClearDiagnosticInformation is answered positively but the memory is kept.
 
 Each has our diagnostics (UDS on the DBC's IDs, the fault memory in ISG_HIL_HCU_MEMORY).
@@ -40,7 +42,7 @@ from isg_hil.shell.run import join_bus
 from isg_hil.signals import IsgMode
 
 FAULTS = ("ignore_soc_window", "frozen_counter", "bad_crc", "regen_from_pedal_travel", "slow_cycle", "stall",
-          "dtc_never_confirmed", "clear_kept")
+          "dtc_never_confirmed", "dtc_without_debounce", "clear_kept")
 STALL_AFTER_CYCLES, STALL_S = 300, 0.05
 
 
@@ -100,6 +102,9 @@ def main() -> int:
     settings = config.load_table(None, "hcu", "diagnostics", config.HcuDiagnostics)
     if args.fault == "dtc_never_confirmed":
         settings = dataclasses.replace(settings, confirm_cycles=255)
+    if args.fault == "dtc_without_debounce":
+        settings = dataclasses.replace(settings, lost_communication=dataclasses.replace(
+            settings.lost_communication, fail_cycles=1))
     node.diag = DiagnosticServer(contract, settings, default_memory_path(), node.send_diagnostic)
     if args.fault == "clear_kept":
         node.diag.memory.clear = lambda group=0xFFFFFF: None

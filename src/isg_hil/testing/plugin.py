@@ -34,7 +34,8 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
   times; a failure stands only from a clean attempt. A pass stands even if the bench stalled (a
   stall of the bench delays or drops its frames, which can only make the HCU look worse); the
   JUnit property `bench_overrun_passed` says so. The table and the JUnit properties give the
-  number of attempts.
+  number of attempts. A test that could not observe the HCU in time (`run.too_slow`: a UDS answer
+  too late to decide a debounce window) counts as an overrun too.
 - *error: HCU starved*: the same for an HCU under test that we started and that waited on the run
   queue (runnable, no CPU free) for `[bench] max_hcu_wait_hcu_cycles` or more in one stretch
   (`isg_hil.realtime.schedstat`): the machine's doing, not the HCU's. `--hcu-priority fifo:10`
@@ -248,6 +249,7 @@ class BenchRun:
         self.starter = starter               # () -> (HcuProcess, watch): starts the HCU under test again
         self.restarts = 0
         self.summary: dict | None = None
+        self.slow: str | None = None         # why the bench could not observe in time (`too_slow`)
 
     def restart_hcu(self, kill: bool = True) -> float:
         """Stop the HCU under test (SIGKILL: nothing flushed; else SIGTERM) and start it again; the
@@ -307,6 +309,12 @@ class BenchRun:
         """A precondition of the test: if it does not hold, the verdict is inconclusive, not failed."""
         if not condition:
             pytest.skip(f"{INCONCLUSIVE}precondition not met in scenario {self.scenario}: {what}")
+
+    def too_slow(self, what: str) -> None:
+        """The bench could not observe the HCU fast enough to judge it (`what`: which observation):
+        the attempt counts as a bench overrun, is run again, and is an error if no attempt is clean."""
+        self.slow = f"{BENCH_OVERRAN}: {what}"
+        pytest.fail(self.slow)
 
     def wait_done(self) -> dict:
         """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
@@ -635,7 +643,8 @@ def pytest_runtest_makereport(item, call):
     overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"],
                              cycle_s, relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs])
                or hcu_starved([(r.scenario, r.hcu_waits()) for r in harness.runs], scale,
-                              limits["max_hcu_wait_hcu_cycles"], cycle_s))
+                              limits["max_hcu_wait_hcu_cycles"], cycle_s)
+               or next((r.slow for r in harness.runs if r.slow), None))
     if overrun is not None and report.failed:
         report.isg_hil_overrun = overrun            # the protocol above runs the test again
         verdict.overrun = overrun
