@@ -24,3 +24,26 @@ def test_bad_option_is_one_line(capsys):
     assert main(["simulate", "--dt", "0.003", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--dt" in err
+
+
+def test_each_verb_is_one_module_of_the_cli_package():
+    """`isg_hil.cli` only wires: every verb (and sub-verb) is handled by a function of the module named
+    after the verb, so a newcomer finds `isg-hil trace diff` in cli/trace.py."""
+    import argparse
+
+    from isg_hil.cli import build_parser
+
+    def handlers(parser, path, inherited=None):
+        func = parser.get_default("func") or inherited
+        actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if not actions:
+            yield path, func
+            return
+        for name, sub in actions[0].choices.items():
+            yield from handlers(sub, path + [name], func)
+
+    seen = list(handlers(build_parser(), []))
+    assert len(seen) > 20
+    for path, func in seen:
+        assert func is not None, f"isg-hil {' '.join(path)} has no handler"
+        assert func.__module__ == f"isg_hil.cli.{path[0]}", (path, func.__module__)

@@ -60,7 +60,7 @@ def test_bound_is_below_ecms_on_nedc_0_200_ending_as_charged():
 
 
 def test_our_hcu_takes_the_time_scale_the_harness_sets(monkeypatch):
-    from isg_hil.shell.commands import hcu_time_scale
+    from isg_hil.cli.hcu import hcu_time_scale
     from isg_hil.shell.common import ShellError
 
     monkeypatch.delenv("ISG_HIL_TIME_SCALE", raising=False)

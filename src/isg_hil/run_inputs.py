@@ -15,11 +15,6 @@ from isg_hil.cycles import DriveCycle, load_cycle
 STRATEGIES = config.choices_of(config.Hcu, "strategy")
 
 
-def add_strategy_option(p) -> None:
-    p.add_argument("--strategy", default=None, choices=STRATEGIES,
-                   help="the HCU's torque split: rule (eq. 9-12) or ecms (default: hcu.toml's strategy)")
-
-
 def with_strategy(cal: config.Calibration, strategy: str | None) -> config.Calibration:
     """The calibration with `hcu.strategy` set by --strategy (unchanged for None)."""
     return cal if strategy is None else config.with_overrides(cal, {"hcu.strategy": strategy}, "--strategy")

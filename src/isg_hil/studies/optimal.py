@@ -140,6 +140,32 @@ def replay(bound: Bound, regen: str = "reg1") -> Replay:
     return Replay(s["fuel"]["grams"], s["soc"]["end"], again.fuel_total_g, regen)
 
 
+def rule_based_beside(bound: Bound, out: Path) -> dict:
+    """Our HCU (hcu.toml's split, REG3, the look-ahead driver) on the bound's segment from the same
+    SoC: its run directory `out` and its summary (`rundir.summary_of`)."""
+    from isg_hil import config, sim
+    from isg_hil.cycles import load_cycle
+    from isg_hil.options import RunOptions
+    from isg_hil.rundir import summary_of, write_run
+
+    cal = config.load_calibration(bound.ecus)
+    opts = RunOptions(driver="lookahead", regen="reg3", variant="torquesplit", soc_initial=bound.soc_initial)
+    result = sim.run(load_cycle(bound.cycle, opts.cycle_s, 1, bound.t_from, bound.t_to), cal, opts)
+    summary = summary_of(result, cal, bound.cycle, 1, (bound.t_from, bound.t_to))
+    out.mkdir(parents=True, exist_ok=True)
+    write_run(out, summary, result.timeseries)
+    return summary
+
+
+def write_replay(again: Replay, out: Path) -> Path:
+    """replay.json: the optimum replayed in the closed loop against the DP to the same end SoC."""
+    path = out / "replay.json"
+    path.write_text(json.dumps({"fuel_g": again.fuel_g, "soc_end": again.soc_end,
+                                "bound_at_soc_end_g": again.bound_at_soc_end_g,
+                                "gap_pct": again.gap_pct, "regen": again.regen}, indent=1) + "\n")
+    return path
+
+
 def write_bound(bound: Bound, out: Path, rule_based_dir: Path | None = None) -> list[Path]:
     """optimal.csv (the trajectories), summary.json, and optimal.png beside the rule-based HCU's run."""
     out.mkdir(parents=True, exist_ok=True)

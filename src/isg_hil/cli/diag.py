@@ -15,15 +15,14 @@ from __future__ import annotations
 import argparse
 import time
 
-import udsoncan
-
 from isg_hil.bus.codec import BusContract
 from isg_hil.diag import dids
 from isg_hil.diag.dtc import CONFIRMED, PENDING, TEST_FAILED, dtc_table, format_dtc, parse_dtc, status_words
 from isg_hil.shell.common import ShellError
 
-def add_parser(sub) -> dict:
-    p = sub.add_parser("diag", help="a UDS tester: read and clear the HCU's DTCs, read DIDs (ISO 14229 over ISO-TP)")
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("diag", help="a UDS tester: read and clear the HCU's DTCs, read DIDs (ISO 14229 over ISO-TP)")
     p.add_argument("--interface", default=None, help="python-can interface (default: as `isg-hil hcu` joins)")
     p.add_argument("--channel", default=None, help="python-can channel")
     p.add_argument("--dbc", default=None, help="bus contract with the diagnostic IDs (default dbc/isg_hybrid.dbc)")
@@ -42,7 +41,7 @@ def add_parser(sub) -> dict:
         n.lower().replace(" ", "-") for n in dids.NAMES.values()))
     q = verbs.add_parser("reset", help="ECUReset (in the extended session; the vehicle must stand still)")
     q.add_argument("kind", nargs="?", choices=("hard", "soft"), default="hard")
-    return {"diag": cmd_diag}
+    p.set_defaults(func=diag)
 
 
 def _byte(text: str) -> int:
@@ -55,7 +54,9 @@ def _byte(text: str) -> int:
     return value
 
 
-def cmd_diag(args) -> int:
+def diag(args) -> int:
+    import udsoncan
+
     from isg_hil.diag.tester import UdsTester
     from isg_hil.shell.run import join_bus
 

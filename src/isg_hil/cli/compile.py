@@ -1,0 +1,28 @@
+"""`isg-hil compile`: the model core into numba's disk cache now, not at the start of a run."""
+
+from __future__ import annotations
+
+import sys
+
+from isg_hil.cli import options
+
+
+def add_subparser(subparsers) -> None:
+    p = subparsers.add_parser("compile", help="compile the model core into numba's disk cache now, not at the start "
+                                              "of a run")
+    options.add_ecus(p)
+    p.set_defaults(func=compile_core)
+
+
+def compile_core(args) -> int:
+    """Every entry point of the core compiled (or loaded) once, so that a plant or HCU process started
+    afterwards loads machine code from the cache instead of compiling for tens of seconds first."""
+    from isg_hil import config, jit, sim
+
+    if not jit.ENABLED:
+        print("isg-hil: the model runs as plain Python here: nothing to compile", file=sys.stderr)
+        return 0
+    seconds = sim.compile_core(config.load_calibration(args.ecus))
+    print(f"isg-hil: model core ready in {seconds:.1f} s (numba cache {jit.cache_dir(jit.source_digest())})",
+          file=sys.stderr)
+    return 0
