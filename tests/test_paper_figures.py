@@ -1,7 +1,11 @@
 """The reference paper's results, reproduced by the offline closed loop (docs/results.md)."""
 
+from pathlib import Path
+
 import pytest
 from conftest import summary_of
+
+from isg_hil.studies import paper_tables
 
 pytestmark = pytest.mark.slow
 
@@ -94,14 +98,11 @@ def test_numerics_a_10ms_plant_step_agrees_within_one_percent():
     assert coarse["soc"]["end"] == pytest.approx(fine["soc"]["end"], abs=0.001)
 
 
-def test_the_tables_of_docs_results_md_are_what_the_code_computes():
-    """docs/results.md's generated tables (figures 9/10/21, the whole NEDC, Table 1, figure 7,
-    Table 3) are what `python -m isg_hil.studies.paper_tables --write docs/results.md` writes now."""
-    from pathlib import Path
-
-    from isg_hil.studies import paper_tables
-
+@pytest.mark.parametrize("name", list(paper_tables.TABLES))
+def test_the_tables_of_docs_results_md_are_what_the_code_computes(name):
+    """Each generated table of docs/results.md (the paper's figures and tables, its open questions,
+    the optimum) is what `python -m isg_hil.studies.paper_tables --write docs/results.md` writes now."""
     page = Path(__file__).resolve().parents[1] / "docs" / "results.md"
-    text = page.read_text()
-    assert all(paper_tables.block(text, name) is not None for name in paper_tables.TABLES)
-    assert paper_tables.differing(text) == [], "run: python -m isg_hil.studies.paper_tables --write docs/results.md"
+    committed = paper_tables.block(page.read_text(), name)
+    assert committed is not None, f"docs/results.md has no markers for {name}"
+    assert committed == paper_tables.TABLES[name](), "run: python -m isg_hil.studies.paper_tables --write docs/results.md"

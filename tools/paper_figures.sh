@@ -28,13 +28,13 @@ sim wltc_pi_off --cycle wltc3b --driver pi --regen off
 sim wltc_lookahead_reg3 --cycle wltc3b
 sim wltc_base13 --cycle wltc3b --variant base13
 sim wltc_torquesplit --cycle wltc3b --repeat 3
-.venv/bin/python tools/wltc_tables.py "$out" > "$out/wltc_tables.md"
+.venv/bin/python tools/wltc_efficiency.py "$out" > "$out/wltc_efficiency.txt"
 "$ISG" study lookahead --out "$out/lookahead" > "$out/lookahead.txt"
 cp "$out/lookahead/lookahead.png" docs/figures/lookahead_study.png
-# the DP bound beside the rule-based HCU, and Table 3 extended (docs/results.md, "How far the rule-based HCU is from the optimum")
+# the DP bound beside the rule-based HCU (docs/results.md, "How far the rule-based HCU is from the optimum")
 "$ISG" optimal --cycle nedc --out "$out/optimal_nedc" > "$out/optimal_nedc.txt"
 "$ISG" optimal --cycle wltc3b --out "$out/optimal_wltc3b" > "$out/optimal_wltc3b.txt"
 cp "$out/optimal_nedc/optimal.png" docs/figures/dp_nedc.png
-.venv/bin/python tools/table3_extended.py > "$out/table3_extended.md"
+# every table of docs/results.md between its markers (the look-ahead study, Table 3 extended and the DP replay included)
 .venv/bin/python -m isg_hil.studies.paper_tables --write docs/results.md
-echo "runs in $out, figures in docs/figures, WLTC tables in $out/wltc_tables.md, the look-ahead study in $out/lookahead"
+echo "runs in $out, figures in docs/figures, the WLTC efficiency figures in $out/wltc_efficiency.txt, the look-ahead study in $out/lookahead"

@@ -191,6 +191,14 @@ def write_outputs(rows: list[dict], best: list[dict], references: dict, out: Pat
 
     out.mkdir(parents=True, exist_ok=True)
     paths = [write_table(rows, out / "lookahead.csv"), write_table(best, out / "best.csv")]
+    table = out / "best.md"
+    table.write_text(best_markdown(best, references) + "\n")
+    return paths + [table]
+
+
+def best_markdown(best: list[dict], references: dict) -> str:
+    """The choices as a markdown table (best.md; docs/results.md), beside the target's own switches
+    (`references[(cycle, regen)]`, `target_switches`) and the paper's t_ad = 1 s, N = 1."""
     lines = ["| cycle | regen | best t_ad (s) | N | RMS (km/h) | outside band (%) | switches/min | target's own switches/min "
              "| t_ad = 1 s, N = 1: RMS, switches/min | criterion |", "|---|---|---|---|---|---|---|---|---|---|"]
     for b in best:
@@ -202,6 +210,4 @@ def write_outputs(rows: list[dict], best: list[dict], references: dict, out: Pat
         lines.append(f"| {b['cycle']} | {b['regen']} | {b['t_ad_s']:g} | {b['steps']} | {b['speed_rms_kmh']:.2f} | "
                      f"{b['outside_pct']:.2f} | {b['switches_per_min']:.2f} | {references[(b['cycle'], b['regen'])]:.2f} | "
                      f"{paper} | {b['criterion']} |")
-    table = out / "best.md"
-    table.write_text("\n".join(lines) + "\n")
-    return paths + [table]
+    return "\n".join(lines)

@@ -1,5 +1,7 @@
-"""The tables of docs/results.md that the offline loop computes: the paper's figures 9, 10 and 21,
-the whole NEDC, Table 1, figure 7 and Table 3, as markdown, and their place in that file.
+"""The tables of docs/results.md that the offline loop computes, as markdown, and their place in
+that file: the paper's figures 9, 10 and 21, the whole NEDC, Table 1, figure 7 and Table 3; its open
+questions (the look-ahead study's choices, the new cycles at the paper's settings, figures 9/10/21
+on the WLTC); the optimum (Table 3 extended with the ECMS HCU and the DP bound, the DP's replay).
 
     python -m isg_hil.studies.paper_tables [--write docs/results.md] [--check docs/results.md]
 
@@ -16,18 +18,30 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
+
 from isg_hil import config, metrics, sim
 from isg_hil.cycles import load_cycle
 from isg_hil.options import RunOptions
 
+COLUMNS = sim.TIMESERIES_COLUMNS
+
 
 @lru_cache(maxsize=None)
-def summary(driver="lookahead", regen="reg3", variant="torquesplit", t_to=None, repeat=1) -> dict:
-    """The summary of one offline NEDC run (dt = 1 ms, our calibration)."""
+def summary(driver="lookahead", regen="reg3", variant="torquesplit", t_to=None, repeat=1, cycle="nedc",
+            strategy=None) -> dict:
+    """The summary of one offline run (dt = 1 ms, our calibration; `strategy` overrides hcu.strategy)."""
+    return _run(driver, regen, variant, t_to, repeat, cycle, strategy)[0]
+
+
+@lru_cache(maxsize=None)
+def _run(driver, regen, variant, t_to, repeat, cycle, strategy):
     cal = config.load_calibration()
-    cycle = load_cycle("nedc", 0.01, repeat, None, t_to)
-    result = sim.run(cycle, cal, RunOptions(driver=driver, regen=regen, variant=variant, dt=0.001))
-    return metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, "nedc", repeat)
+    if strategy is not None:
+        cal = config.with_overrides(cal, {"hcu.strategy": strategy}, "paper_tables")
+    drive = load_cycle(cycle, 0.01, repeat, None, t_to)
+    result = sim.run(drive, cal, RunOptions(driver=driver, regen=regen, variant=variant, dt=0.001))
+    return metrics.summarise(result, cal.vehicle.mass_kg, cal.ems.fuel_density_kg_per_L, cycle, repeat), result, drive
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
@@ -91,8 +105,101 @@ def table3() -> str:
     return _table(["variant", "here L/100 km", "improvement", "paper L/100 km", "paper improvement"], rows)
 
 
+def lookahead_best() -> str:
+    """The look-ahead study's choices over its default grid (`isg-hil study lookahead`)."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from isg_hil.studies import lookahead as la
+
+    study = la.Study(la.CYCLES, tuple(la.parse_range(la.T_AD)), la.STEPS, la.REGENS)
+    with ProcessPoolExecutor(os.cpu_count() or 1) as executor:
+        rows = la.run_study(study, executor)
+    references = {(c, r): la.target_switches(c, r) for c in study.cycles for r in study.regens}
+    return la.best_markdown(la.best_choices(rows), references)
+
+
+FULL_PEDAL = 0.99           # a pedal travel counted as full load in `new_cycles`
+
+
+def new_cycles() -> str:
+    rows = []
+    for name in ("wltc3b", "udds", "hwfet", "us06"):
+        s, result, drive = _run("lookahead", "reg3", "torquesplit", None, 1, name, None)
+        e = s["speed_error_kmh"]
+        table_km = drive.distance_m / 1000.0
+        outside = e["outside_tolerance_s"]
+        share = f" ({100 * outside / drive.duration_s:.2f} %)" if outside >= 0.05 else ""
+        per_min = s["pedal"]["switches_per_min"]
+        ts = np.asarray(result.timeseries)
+        full = float(np.count_nonzero(ts[:, COLUMNS.index("alpha")] >= FULL_PEDAL)) * float(ts[1, 0] - ts[0, 0])
+        rows.append([name, f"{s['distance_km']:.3f} / {table_km:.3f} ({100 * (s['distance_km'] / table_km - 1):+.2f} %)".replace("-", "−"),
+                     f"{outside:.1f} s{share}", f"{per_min:.1f}" + (" (not ≤ 5)" if per_min > 5 else ""),
+                     f"{e['max_abs']:.1f} km/h", f"{full:.1f} s"])
+    return _table(["cycle", "distance (km) / table", "outside the band", "switches/min", "max speed error",
+                   f"pedal ≥ {FULL_PEDAL:g}"], rows)
+
+
+def wltc_figures() -> str:
+    rows = []
+    for label, driver, regen in [("conventional PI, REG3 (as fig. 9)", "pi", "reg3"),
+                                 ("conventional PI, off (as fig. 10)", "pi", "off"),
+                                 ("rule-based look-ahead, REG3 (as fig. 21)", "lookahead", "reg3")]:
+        s, nedc = summary(driver, regen, cycle="wltc3b"), summary(driver, regen, t_to=100.0)
+        rows.append([label, str(s["pedal"]["switches"]), f"{s['pedal']['switches_per_min']:.1f}",
+                     f"{s['speed_error_kmh']['rms']:.2f} km/h", f"{s['speed_error_kmh']['outside_tolerance_s']:.1f} s",
+                     f"{nedc['pedal']['switches']} switches"])
+    return _table(["driver, regeneration", "pedal switches", "per min", "speed RMS", "outside band",
+                   "NEDC 0–100 s (above)"], rows)
+
+
+BALANCED_REPEATS = {"nedc": 5, "wltc3b": 3}      # cycles in series for a SoC-balanced last one
+
+
+def table3_extended() -> str:
+    from isg_hil.studies.optimal import fuel_bound
+
+    labels = {"base16": "base16 (1.6 L conventional)", "base13": "base13 (1.3 L, hybrid functions off)",
+              "stopstart": "stop-start", "rule": "rule-based torque split (the paper's HCU)", "ecms": "ECMS HCU",
+              "dp": "DP bound (no causal HCU can beat it)"}
+    fuel = {}
+    for cycle, repeats in BALANCED_REPEATS.items():
+        for key in labels:
+            if key == "dp":
+                bound = fuel_bound(cycle)
+                fuel[key, cycle] = bound.l_per_100km, float(bound.soc[-1] - bound.soc[0])
+                continue
+            variant, strategy = (key, None) if key in ("base16", "base13", "stopstart") else ("torquesplit", key)
+            n = repeats if variant == "torquesplit" else 1
+            s = summary(variant=variant, repeat=n, cycle=cycle, strategy=strategy)
+            fuel[key, cycle] = s["fuel"]["last_cycle_l_per_100km"], s["soc"]["last_cycle_delta"]
+    rows = []
+    for key, label in labels.items():
+        cells = [label]
+        for cycle in BALANCED_REPEATS:
+            value, dsoc = fuel[key, cycle]
+            base = fuel["base16", cycle][0]
+            cells += [f"{value:.3f}", "–" if key == "base16" else f"{100 * (1 - value / base):.1f} %",
+                      f"{dsoc:+.4f}".replace("-", "−")]
+        rows.append(cells)
+    return _table(["variant", "NEDC L/100 km", "vs base16", "ΔSoC", "WLTC L/100 km", "vs base16", "ΔSoC"], rows)
+
+
+def dp_replay() -> str:
+    from isg_hil.studies.optimal import fuel_bound, replay
+
+    rows = []
+    for label, cycle in [("NEDC", "nedc"), ("EUDC (tested ≤ 2 %)", "eudc"), ("WLTC class 3b", "wltc3b"),
+                         ("one ECE-15", "ece15")]:
+        again = replay(fuel_bound(cycle))
+        rows.append([label, f"{again.fuel_g:.1f}", f"{again.soc_end:.3f}", f"{again.bound_at_soc_end_g:.1f}",
+                     f"{again.gap_pct:.2f} %".replace("-", "−")])
+    return _table(["cycle", "replay (g)", "SoC at the end", "DP to that SoC (g)", "replay above the DP"], rows)
+
+
 TABLES = {"pedal_oscillation": pedal_oscillation, "whole_nedc": whole_nedc, "table1": table1, "figure7": figure7,
-          "table3": table3}
+          "table3": table3, "lookahead_best": lookahead_best, "new_cycles": new_cycles, "wltc_figures": wltc_figures,
+          "table3_extended": table3_extended, "dp_replay": dp_replay}
 
 
 def markers(name: str) -> tuple[str, str]:
