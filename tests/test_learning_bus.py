@@ -6,6 +6,11 @@ flat), drive NEDC 0-200 s on the embedded bus twice: the driver learning (--hcu-
 and the driver told the exact map (a description file written here). Learning must keep the car
 in the regulation's band after the first 60 s (<= 2 % outside) with at most 1.2x the pedal
 switches of exact knowledge.
+
+A run in which the bench did not keep time judges nothing: on a loaded host (CPU stolen by the
+hypervisor, the HCU waiting for a CPU) the HCU misses frames, falls back to its safe state and the
+car leaves the band whatever the driver knows. Such a run (more than MAX_SAFE_STATE_S in the safe
+state) is driven again at each lower scale of SCALES; if none is clean, the test fails saying so.
 """
 
 import json
@@ -25,7 +30,8 @@ sys.path.insert(0, str(PLAIN.parent))
 from plain_hcu import SHAPES  # noqa: E402  the maps the HCU runs: the exact description is written from them
 
 pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
-SCALE = "5"
+SCALES = ("5", "3", "2")
+MAX_SAFE_STATE_S = 1.0      # of 200 s: the HCU's safe state long enough to move the car
 KINDS = ("progressive", "regressive", "steep", "flat", "progressive")
 SHAPE_RANGE = {"progressive": (1.5, 2.5), "regressive": (1.5, 2.5), "steep": (1.4, 2.2), "flat": (0.65, 0.85)}
 
@@ -50,6 +56,18 @@ def description(hcu: dict) -> str:
 
 
 def drive(where: Path, hcu: dict, knowledge: str) -> dict:
+    """The first run of `hcu` with `knowledge` whose bench kept time, from the highest scale down."""
+    tried = []
+    for scale in SCALES:
+        result = drive_at(where / f"at-{scale}x", hcu, knowledge, scale)
+        if result["safe_state_s"] <= MAX_SAFE_STATE_S:
+            return result
+        tried.append(f"{scale}x: {result['safe_state_s']:.1f} s in the safe state, {result['timeouts']} peer timeouts, "
+                     f"host steal {result['host_steal_pct']:.0f} %")
+    pytest.fail(f"not judged: the bench did not keep time in any run ({'; '.join(tried)})")
+
+
+def drive_at(where: Path, hcu: dict, knowledge: str, scale: str) -> dict:
     import sysconfig
 
     out = where / ("learn" if knowledge == "learn" else "exact")
@@ -57,7 +75,7 @@ def drive(where: Path, hcu: dict, knowledge: str) -> dict:
                f"{PLAIN} --pedal {hcu['kind']}:{hcu['k']} --regen1 {hcu['regen1']} --regen2 {hcu['regen2']} "
                f"--regen-min-rpm {hcu['min_rpm']}")
     proc = subprocess.run([sys.executable, "-m", "isg_hil.cli", "run", "--cycle", "nedc", "--to", "200",
-                           "--time-scale", SCALE, "--no-ui", "--out", str(out), "--hcu-via", "socketcand",
+                           "--time-scale", scale, "--no-ui", "--out", str(out), "--hcu-via", "socketcand",
                            "--hcu-knowledge", knowledge, "--hcu-cmd", command],
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -69,7 +87,8 @@ def drive(where: Path, hcu: dict, knowledge: str) -> dict:
     outside = (rows["v_kmh"] < low[k]) | (rows["v_kmh"] > high[k])
     late = rows["t_s"] >= 60.0
     return {"outside_after_60_pct": 100.0 * float(outside[late].mean()), "switches": summary["pedal"]["switches"],
-            "timeouts": summary["bus"]["timeouts"], "out": out}
+            "timeouts": summary["bus"]["timeouts"], "safe_state_s": summary["bus"]["safe_state_s"],
+            "host_steal_pct": summary["bus"].get("host_steal_pct") or 0.0, "out": out}
 
 
 @pytest.mark.parametrize("i", range(len(KINDS)))
