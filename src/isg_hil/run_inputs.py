@@ -12,9 +12,6 @@ from isg_hil import config, sim
 from isg_hil.cycles import DriveCycle, load_cycle
 
 
-STRATEGIES = config.choices_of(config.Hcu, "strategy")
-
-
 def with_strategy(cal: config.Calibration, strategy: str | None) -> config.Calibration:
     """The calibration with `hcu.strategy` set by --strategy (unchanged for None)."""
     return cal if strategy is None else config.with_overrides(cal, {"hcu.strategy": strategy}, "--strategy")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from isg_hil.cycles import CYCLES
 from isg_hil.options import DRIVERS, REGEN_MODES, VARIANTS
-from isg_hil.run_inputs import STRATEGIES
+from isg_hil.config import Hcu, choices_of
 
 
 def number(convert, accept, requirement: str, what: str):
@@ -61,7 +61,7 @@ def add_ecus(p: argparse.ArgumentParser) -> None:
 
 
 def add_strategy(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--strategy", default=None, choices=STRATEGIES,
+    p.add_argument("--strategy", default=None, choices=choices_of(Hcu, "strategy"),
                    help="the HCU's torque split: rule (eq. 9-12) or ecms (default: hcu.toml's strategy)")
 
 
