@@ -77,6 +77,21 @@ def test_fmpy_simulate_fmu_matches_the_native_plant_bit_for_bit(plant_fmu):
     assert got[-1, OUT_NAMES.index("distance")] > 5.0          # the car moved: the inputs reached it
 
 
+def test_fmpy_s_command_line_simulates_it_and_exits_cleanly(plant_fmu, tmp_path):
+    """FMPy's own command line, in processes of their own, exits 0 with its result written: PythonFMU
+    0.7.0's binary frees its state twice at process exit (`fmu.pythonfmu_exit`); before the FMU
+    released it from Python's atexit, glibc aborted (exit 134) after the result was written, in
+    every run here with the fault handler on."""
+    for attempt in range(3):
+        out = tmp_path / f"out-{attempt}.csv"
+        proc = subprocess.run([sys.executable, "-X", "faulthandler", "-m", "fmpy.cli", "simulate", str(plant_fmu),
+                               "--input-file", str(INPUT_CSV), "--stop-time", "2", "--output-interval", "0.01",
+                               "--output-variables", "crank_speed", "vehicle_speed", "--output-file", str(out)],
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, (proc.returncode, proc.stderr[-1500:])
+        assert len(out.read_text().splitlines()) == 202                     # the header and t = 0 .. 2 s
+
+
 def test_parameters_change_the_plant_as_the_calibration_does(plant_fmu):
     heavy = simulate(plant_fmu, 2.0, 0.01, start_values={"vehicle.mass_kg": 2500.0})
     speed = OUT_NAMES.index("vehicle_speed")

@@ -13,6 +13,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 
 from isg_hil import config
 from isg_hil.fmu.plant_model import PlantModel, parameters
+from isg_hil.fmu.pythonfmu_exit import release_state_at_exit
 from isg_hil.plant.boundary import INPUTS, OUTPUTS
 
 KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
@@ -26,6 +27,7 @@ class IsgHilPlant(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         resources = Path(self.resources) if self.resources else None
+        release_state_at_exit(resources)
         settings = {"variant": "torquesplit", "dt": 0.001}
         ecus = None
         if resources is not None and (resources / "plant.json").is_file():
