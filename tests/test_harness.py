@@ -18,11 +18,15 @@ pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
-# time scale of these nested harness runs; a proof whose bench overran in every attempt is run again at
-# each lower scale of FALLBACK_SCALES, so that no proof silently does not count (`judged_run`);
-# ISG_HIL_NESTED_TIME_SCALE=1 runs them at real time (harness/README.md quotes such a run)
-SCALE = os.environ.get("ISG_HIL_NESTED_TIME_SCALE", "5")
+# time scale of these nested harness runs (the one CI runs the harness at); a run that did not judge
+# what its case needs is run again at each lower scale of FALLBACK_SCALES, so that no proof silently
+# does not count (`judged_run`); ISG_HIL_NESTED_TIME_SCALE=1 runs them at real time (harness/README.md
+# quotes such a run)
+SCALE = os.environ.get("ISG_HIL_NESTED_TIME_SCALE", "3")
 FALLBACK_SCALES = ("2", "1")
+# the plugin's last line: how many tests of the nested run ended in each verdict
+TALLY = re.compile(r"isg-hil harness: \d+ tests: (\d+) passed, (\d+) failed, (\d+) inconclusive, "
+                   r"(\d+) error \(bench overran\), (\d+) error \(HCU starved\)")
 
 CASES = {
     "ignore_soc_window": ("harness/test_soc.py::test_soc_stays_inside_its_window[soc_low]", "REQ-SOC-1", "SoC fell to"),
@@ -44,30 +48,47 @@ CASES = {
 }
 
 
-def unjudged(proc) -> bool:
-    """Whether a nested run's bench overran in every attempt of a test: it judged nothing."""
-    return "inconclusive: the bench overran by" in proc.stdout and "none clean" in proc.stdout
+def not_judged(proc, needs: str) -> str | None:
+    """Why a nested run did not give the verdict its case `needs`, or None.
+
+    - "failure" (a proof): a run without a failure that ended inconclusive or in a bench error has
+      not shown the fault (a faulty HCU without debounce sets its DTC at a late frame of a loaded
+      host, before the fault the test injects: a precondition not met);
+    - "pass": a run that ended in a bench error has not shown the HCU passing;
+    - "starved": the bench itself overran, so the HCU's starvation was not what ended the run."""
+    tally = TALLY.search(proc.stdout)
+    if tally is None:
+        return None                         # no harness summary: the assertions report the run as it is
+    passed, failed, inconclusive, overran, starved = map(int, tally.groups())
+    if needs == "failure" and not failed and (inconclusive or overran or starved):
+        return f"{inconclusive} inconclusive, {overran + starved} bench error(s), no failure"
+    if needs == "pass" and (overran or starved):
+        return f"{overran + starved} bench error(s)"
+    if needs == "starved" and overran:
+        return f"{overran} bench overrun error(s)"
+    return None
 
 
-def judged(proc):
-    """A nested run that could not be judged fails the test that needed its verdict, with the reason."""
-    if unjudged(proc):
-        pytest.fail("the bench of the nested harness run overran in every attempt, also at the lowest time scale: "
-                    "the proof was not made")
+def judged(proc, needs: str):
+    """A nested run that did not judge fails the test that needed its verdict, with the reason."""
+    why = not_judged(proc, needs)
+    if why is not None:
+        pytest.fail(f"the nested harness run did not judge the HCU ({why}), also at the lowest time scale: "
+                    f"the proof was not made\n{proc.stdout[-2000:]}")
     return proc
 
 
-def judged_run(tmp_path, selection, hcu_cmd, extra=(), knowledge="ours", scale=SCALE, timeout_s=600):
-    """`run_harness` at `scale`, and again at each lower scale of FALLBACK_SCALES while its bench overran in
-    every attempt (a loaded host); the first run that judged is returned, else the test fails."""
+def judged_run(tmp_path, selection, hcu_cmd, needs: str, extra=(), knowledge="ours", scale=SCALE, timeout_s=600):
+    """`run_harness` at `scale`, and again at each lower scale of FALLBACK_SCALES while it did not give the
+    verdict it `needs` (`not_judged`: a loaded host); the first run that did is returned, else the test fails."""
     scales = [scale] + [s for s in FALLBACK_SCALES if float(s) < float(scale)]
     for scale in scales:
         where = tmp_path / f"at-{scale}x"
         where.mkdir()
         proc, junit, out = run_harness(where, selection, hcu_cmd, scale, extra, knowledge, timeout_s)
-        if not unjudged(proc):
+        if not_judged(proc, needs) is None:
             return proc, junit, out
-    judged(proc)
+    judged(proc, needs)
 
 
 def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=(), knowledge="ours", timeout_s=600):
@@ -89,7 +110,7 @@ def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=(), knowledge="
 @pytest.mark.parametrize("fault", sorted(CASES))
 def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
     selection, requirement, words = CASES[fault]
-    proc, junit, out = judged_run(tmp_path, selection, f"{sys.executable} {FAULTY} --fault {fault}")
+    proc, junit, out = judged_run(tmp_path, selection, f"{sys.executable} {FAULTY} --fault {fault}", "failure")
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert f"{requirement}:" in output and words in output, output[-3000:]
@@ -105,7 +126,7 @@ def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
 def test_our_hcu_passes_the_same_requirements(tmp_path):
     """The same selection passes against our HCU, so each failure above is the fault's."""
     selections = sorted({selection for selection, _, _ in CASES.values()})
-    proc, junit, out = judged_run(tmp_path, selections, None)
+    proc, junit, out = judged_run(tmp_path, selections, None, "pass")
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     assert not list(out.rglob("trace.log")), "passing tests must not keep their traces"
 
@@ -215,7 +236,7 @@ def test_an_hcu_starved_of_its_core_is_an_error_not_a_failure(tmp_path):
     sees the wait in the HCU's run-queue figure: an error after every attempt ("HCU starved"),
     never a failure. The `stall` fault above (the HCU sleeps 50 ms by itself) still fails."""
     hcu = f"{sys.executable} {ROOT / 'tests' / 'hcus' / 'starved_hcu.py'}"
-    proc, junit, _ = judged_run(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu)
+    proc, junit, _ = judged_run(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu, "starved")
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert "inconclusive: the HCU under test waited" in output and "none clean" in output, output[-3000:]
@@ -264,7 +285,7 @@ def test_an_hcu_with_only_python_can_passes_through_the_socketcand_endpoint(plai
     embedded bus through python-can's own socketcand client, and passes REQ-COM-1/2 and REQ-FUN-1 at
     1x, the bench's driver told of its linear pedal map and its regeneration (tests/hcus/plain_hcu.toml)."""
     proc, junit = plain_hcu_runs["described"]
-    judged(proc)
+    judged(proc, "pass")
     output = proc.stdout
     assert proc.returncode == 0, output[-3000:]
     assert "3 tests: 3 passed" in output, output[-3000:]
@@ -285,7 +306,7 @@ def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sa
     presses too little for the plain HCU's linear map and REQ-FUN-1 fails (measured: 18.8 km/h by
     12 s), which the description file above avoids. The knowledge is an input that matters."""
     proc, _ = plain_hcu_runs["ours"]
-    judged(proc)
+    judged(proc, "failure")
     assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in proc.stdout, proc.stdout[-3000:]
 
 
@@ -297,7 +318,7 @@ def test_the_whole_harness_passes_an_hcu_it_is_not_told_of(tmp_path):
     HCU written from the DBC and harness/requirements.toml alone is judged on what it does, not on
     what the bench assumed of it. The report says what the driver knew."""
     command = f"{without_isg_hil(PLAIN)} --pedal progressive:2.2 --regen1 8 --regen2 35 --regen-min-rpm 1200"
-    proc, junit, out = judged_run(tmp_path, ["harness"], command, extra=("--hcu-via", "socketcand"), knowledge=None,
+    proc, junit, out = judged_run(tmp_path, ["harness"], command, "pass", extra=("--hcu-via", "socketcand"), knowledge=None,
                                   scale="3", timeout_s=1800)
     assert proc.returncode == 0, proc.stdout[-3000:]
     cases = list(ET.parse(junit).getroot().iter("testcase"))
