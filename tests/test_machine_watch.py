@@ -125,16 +125,6 @@ def test_a_relay_that_waited_for_a_cpu_is_a_bench_overrun():
     assert line.startswith("inconclusive: the bench overran by 6.5 ms at t = 2.00 s") and "relay" in line
 
 
-def test_a_machine_freeze_as_long_as_the_limit_is_a_bench_overrun():
-    """A CPU lost to every task stops an HCU on it whatever its priority: its frames' gap is the machine's."""
-    from isg_hil.testing.plugin import bench_overrun
-
-    clean = [("s", {"bus": {"bench_stalls": []}})]
-    assert bench_overrun(clean, 3.0, 2.0, 0.01, machine_freezes=[("s", [(4.0, 4.01, 6.0)])]) is None   # < 6.7 ms
-    line = bench_overrun(clean, 3.0, 2.0, 0.01, machine_freezes=[("s", [(4.0, 4.02, 7.9)])])
-    assert line.startswith("inconclusive: the bench overran by 7.9 ms at t = 4.00 s of scenario s") and "froze" in line
-
-
 def test_a_run_whose_plant_did_not_keep_the_time_scale_says_so():
     from isg_hil.realtime.loop import kept_time
     from isg_hil.rundir import _bus_rows

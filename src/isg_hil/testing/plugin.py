@@ -29,9 +29,7 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
   could not be observed: reported as a skip whose reason starts with "inconclusive:" (neither green
   nor red; CI does not fail on it, the table and the JUnit `<skipped>` say why);
 - *error*: the test failed while the bench overran, in every attempt (a plant step late by
-  `[bench] max_stall_hcu_cycles` HCU cycles or more, `harness/requirements.toml`, the bus relay
-  waiting that long for a CPU, or a CPU of the machine lost to every task that long: the host took
-  it, and an HCU on it stood still whatever its priority, `isg_hil.realtime.freeze`): not a verdict
+  `[bench] max_stall_hcu_cycles` HCU cycles or more, `harness/requirements.toml`): not a verdict
   on the HCU. A test that failed while its bench overran is run again, up to `[bench] attempts`
   times; a failure stands only from a clean attempt. A pass stands even if the bench stalled (a
   stall of the bench delays or drops its frames, which can only make the HCU look worse); the
@@ -244,12 +242,10 @@ def hil(pytestconfig):
 class BenchRun:
     """A running scenario: the bus view, the faults, the bench's summary at the end."""
 
-    def __init__(self, name, process, view, hcu, out: Path, watch=None, starter=None, freezes=None):
+    def __init__(self, name, process, view, hcu, out: Path, watch=None, starter=None):
         self.scenario = name
         self.process, self.view, self.hcu, self.out = process, view, hcu, out
         self.watch = watch                   # the HCU's run-queue wait (realtime.schedstat), if we started it
-        self.freezes = freezes               # the machine's freeze probes (realtime.freeze), where permitted
-        self.froze: list = []                # what they saw, [wall_from, wall_to, ms]
         self.starter = starter               # () -> (HcuProcess, watch): starts the HCU under test again
         self.restarts = 0
         self.summary: dict | None = None
@@ -332,21 +328,11 @@ class BenchRun:
             self.summary = self.process.stop()
         if self.watch is not None:
             self.watch.stop()
-        if self.freezes is not None:
-            self.froze, self.freezes = self.freezes.stop(), None
         return self.summary
 
     def hcu_waits(self) -> list[tuple[float, float, float]]:
         """The HCU's run-queue waits during the scenario: (t_from, t_to) in simulated s, wait in ms."""
         return self._during(self.watch)
-
-    def machine_freezes(self) -> list[list[float]]:
-        """The freezes of a CPU (lost to every task, `realtime.freeze`) during the scenario, as
-        [t_from, t_to, ms] in simulated s: an HCU on that CPU stopped too, whatever its priority."""
-        from isg_hil.realtime.schedstat import in_simulated_time
-
-        return in_simulated_time(self.froze, self.process.started_wall, self.process.time_scale,
-                                 self.process.params.scenario.duration_s)
 
     def relay_waits(self, relay_watch) -> list[tuple[float, float, float]]:
         """The same for the embedded bus relay (shared by the session's scenarios)."""
@@ -413,16 +399,12 @@ class HarnessBench:
                 return process, waits
 
             hcu, watch = starter()
-        from isg_hil.realtime.freeze import FreezeProbes
-
-        freezes = FreezeProbes(out, _limit_ms(hil.config, scale, "max_stall_hcu_cycles", hil.hcu_cycle_s))
-        self.stack.callback(freezes.stop)
         try:
             process.wait_started(params.hcu_wait_s + START_MARGIN_S, hcu.died if hcu else lambda: None)
         except BenchStartError as exc:
             pytest.fail(f"scenario {scenario}: {exc} (HCU log: {out / 'hcu.log'})", pytrace=False)
         view.t0_wall = process.started_wall
-        run = BenchRun(scenario, process, view, hcu, out, watch, starter, freezes)
+        run = BenchRun(scenario, process, view, hcu, out, watch, starter)
         self.runs.append(run)
         return run
 
@@ -564,24 +546,17 @@ def _bench_limits(config) -> dict:
     return config.stash[LIMITS_KEY]
 
 
-def _limit_ms(config, time_scale: float, key: str, hcu_cycle_s: float) -> float:
-    """The `[bench]` limit `key` (in HCU cycles) in wall ms at this time scale."""
-    return _bench_limits(config)[key] * hcu_cycle_s / time_scale * 1e3
-
-
 def _wait_counted_ms(config, time_scale: float, key: str, hcu_cycle_s: float) -> float:
     """The per-sample wait that counts towards the `[bench]` limit `key` (realtime.schedstat)."""
     from isg_hil.realtime.schedstat import counted_wait_ms
 
-    return counted_wait_ms(_limit_ms(config, time_scale, key, hcu_cycle_s))
+    return counted_wait_ms(_bench_limits(config)[key] * hcu_cycle_s / time_scale * 1e3)
 
 
-def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float, relay_waits=(),
-                  machine_freezes=()):
+def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float, relay_waits=()):
     """The worst bench stall of these runs at or beyond the limit, as one line, or None: a plant step
-    that late (`bus.bench_stalls` of each summary), the relay waiting that long for a CPU
-    (`relay_waits`: (scenario, [(t_from, t_to, ms), ...]) per run) or a CPU lost to every task for
-    that long (`machine_freezes`, the same form: the host took it; an HCU on it stood still)."""
+    that late (`bus.bench_stalls` of each summary) or the relay waiting that long for a CPU
+    (`relay_waits`: (scenario, [(t_from, t_to, ms), ...]) per run)."""
     limit_ms = max_stall_hcu_cycles * hcu_cycle_s / time_scale * 1e3
     worst = None
     for scenario, summary in summaries:
@@ -592,10 +567,6 @@ def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu
         for t_from, t_to, wait_ms in episodes:
             if wait_ms >= limit_ms and (worst is None or wait_ms > worst[0]):
                 worst = (wait_ms, t_from, scenario, " (the bus relay waited for a CPU)")
-    for scenario, episodes in machine_freezes:
-        for t_from, t_to, ms in episodes:
-            if ms >= limit_ms and (worst is None or ms > worst[0]):
-                worst = (ms, t_from, scenario, " (the machine froze: a CPU lost to every task)")
     if worst is None:
         return None
     return (f"{BENCH_OVERRAN} by {worst[0]:.1f} ms at t = {worst[1]:.2f} s of scenario {worst[2]}{worst[3]} "
@@ -670,8 +641,7 @@ def pytest_runtest_makereport(item, call):
     relay = harness.hil.relay_watch
     cycle_s = harness.hil.hcu_cycle_s
     overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"],
-                             cycle_s, relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs],
-                             machine_freezes=[(r.scenario, r.machine_freezes()) for r in harness.runs])
+                             cycle_s, relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs])
                or hcu_starved([(r.scenario, r.hcu_waits()) for r in harness.runs], scale,
                               limits["max_hcu_wait_hcu_cycles"], cycle_s)
                or next((r.slow for r in harness.runs if r.slow), None))
