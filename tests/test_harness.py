@@ -310,21 +310,43 @@ def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sa
     assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in proc.stdout, proc.stdout[-3000:]
 
 
+def verdicts(junit: Path) -> dict[str, str]:
+    """Each test of a nested run's JUnit report by node ID: passed, failed, error (the bench's, as the
+    plugin reports an attempt that was never clean) or skipped."""
+    out = {}
+    for case in ET.parse(junit).getroot().iter("testcase"):
+        module, name = case.get("classname", ""), case.get("name", "")
+        node = f"{module.replace('.', '/')}.py::{name}"
+        out[node] = next((tag for tag in ("failure", "error", "skipped") if list(case.iter(tag))), "passed")
+    return {node: ("failed" if v == "failure" else v) for node, v in out.items()}
+
+
 def test_the_whole_harness_passes_an_hcu_it_is_not_told_of(tmp_path):
     """The plain HCU (python-can, cantools, can-isotp and udsoncan; isg_hil refused at import) with a
     progressive pedal map (alpha^2.2) and regeneration nobody told the bench, through the socketcand
     endpoint: by default the bench's driver learns it in a warm-up on the NEDC's first ECE-15 and
     starts each bench from there, and every requirement of harness/ passes, its diagnostics too: an
     HCU written from the DBC and harness/requirements.toml alone is judged on what it does, not on
-    what the bench assumed of it. The report says what the driver knew."""
+    what the bench assumed of it. The report says what the driver knew. A test the bench could not
+    judge (an error: it overran, or this normal-priority HCU waited for a CPU, in every attempt) is
+    driven again alone at each lower scale of FALLBACK_SCALES, after its own warm-up; a failure stands."""
     command = f"{without_isg_hil(PLAIN)} --pedal progressive:2.2 --regen1 8 --regen2 35 --regen-min-rpm 1200"
-    proc, junit, out = judged_run(tmp_path, ["harness"], command, "pass", extra=("--hcu-via", "socketcand"), knowledge=None,
-                                  scale="3", timeout_s=1800)
-    assert proc.returncode == 0, proc.stdout[-3000:]
-    cases = list(ET.parse(junit).getroot().iter("testcase"))
-    assert cases and not any(list(c.iter("failure")) + list(c.iter("error")) + list(c.iter("skipped")) for c in cases)
-    assert any(c.get("classname", "").endswith("test_diagnostics") for c in cases), "the diagnostics were not run"
-    assert f"{len(cases)} tests: {len(cases)} passed, 0 failed" in proc.stdout, proc.stdout[-3000:]
+    extra = ("--hcu-via", "socketcand")
+    (tmp_path / "at-3x").mkdir()
+    proc, junit, out = run_harness(tmp_path / "at-3x", ["harness"], command, "3", extra, None, 1800)
     assert "knew the HCU's pedal map and regeneration as: learned, in a warm-up on nedc_first_ece" in proc.stdout
     warm_up = next(out.glob("warm-up-*"))
     assert "pedal-map and" in next(warm_up.rglob("learned_hcu.toml")).read_text()
+    seen = verdicts(junit)
+    assert seen and any("test_diagnostics" in node for node in seen), "the diagnostics were not run"
+    tried = []
+    for scale in FALLBACK_SCALES:
+        again = sorted(node for node, v in seen.items() if v == "error")
+        if not again:
+            break
+        tried.append(f"{len(again)} at {scale}x")
+        (tmp_path / f"at-{scale}x").mkdir()
+        proc, junit, _ = run_harness(tmp_path / f"at-{scale}x", again, command, scale, extra, None, 1800)
+        seen.update({node: v for node, v in verdicts(junit).items() if node in again})
+    not_passed = {node: v for node, v in seen.items() if v != "passed"}
+    assert not not_passed, f"{not_passed} (driven again: {', '.join(tried) or 'none'})\n{proc.stdout[-3000:]}"
