@@ -315,10 +315,10 @@ def verdicts(junit: Path) -> dict[str, str]:
     plugin reports an attempt that was never clean) or skipped."""
     out = {}
     for case in ET.parse(junit).getroot().iter("testcase"):
-        module, name = case.get("classname", ""), case.get("name", "")
-        node = f"{module.replace('.', '/')}.py::{name}"
-        out[node] = next((tag for tag in ("failure", "error", "skipped") if list(case.iter(tag))), "passed")
-    return {node: ("failed" if v == "failure" else v) for node, v in out.items()}
+        node = f"{case.get('classname', '').replace('.', '/')}.py::{case.get('name', '')}"
+        out[node] = next((verdict for tag, verdict in (("failure", "failed"), ("error", "error"), ("skipped", "skipped"))
+                          if list(case.iter(tag))), "passed")
+    return out
 
 
 def test_the_whole_harness_passes_an_hcu_it_is_not_told_of(tmp_path):
