@@ -5,28 +5,17 @@ Each case runs the harness test of that requirement (`pytest harness/...`) again
 requirement, that the JUnit report says so and that the failing test's trace was kept.
 """
 
-import os
 import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import pytest
+from nested_harness import PLAIN, ROOT, SCALE, judged, judged_run, run_harness, without_isg_hil
 
 pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
 
-ROOT = Path(__file__).resolve().parents[1]
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
-# time scale of these nested harness runs (the one CI runs the harness at); a run that did not judge
-# what its case needs is run again at each lower scale of FALLBACK_SCALES, so that no proof silently
-# does not count (`judged_run`); ISG_HIL_NESTED_TIME_SCALE=1 runs them at real time (harness/README.md
-# quotes such a run)
-SCALE = os.environ.get("ISG_HIL_NESTED_TIME_SCALE", "3")
-FALLBACK_SCALES = ("2", "1")
-# the plugin's last line: how many tests of the nested run ended in each verdict
-TALLY = re.compile(r"isg-hil harness: \d+ tests: (\d+) passed, (\d+) failed, (\d+) inconclusive, "
-                   r"(\d+) error \(bench overran\), (\d+) error \(HCU starved\)")
 
 CASES = {
     "ignore_soc_window": ("harness/test_soc.py::test_soc_stays_inside_its_window[soc_low]", "REQ-SOC-1", "SoC fell to"),
@@ -46,65 +35,6 @@ CASES = {
     "clear_kept": ("harness/test_diagnostics.py::test_clear_removes_a_dtc_until_the_fault_returns", "REQ-DIA-4",
                    "still held after 0x14"),
 }
-
-
-def not_judged(proc, needs: str) -> str | None:
-    """Why a nested run did not give the verdict its case `needs`, or None.
-
-    - "failure" (a proof): a run without a failure that ended inconclusive or in a bench error has
-      not shown the fault (a faulty HCU without debounce sets its DTC at a late frame of a loaded
-      host, before the fault the test injects: a precondition not met);
-    - "pass": a run that ended in a bench error has not shown the HCU passing;
-    - "starved": the bench itself overran, so the HCU's starvation was not what ended the run."""
-    tally = TALLY.search(proc.stdout)
-    if tally is None:
-        return None                         # no harness summary: the assertions report the run as it is
-    passed, failed, inconclusive, overran, starved = map(int, tally.groups())
-    if needs == "failure" and not failed and (inconclusive or overran or starved):
-        return f"{inconclusive} inconclusive, {overran + starved} bench error(s), no failure"
-    if needs == "pass" and (overran or starved):
-        return f"{overran + starved} bench error(s)"
-    if needs == "starved" and overran:
-        return f"{overran} bench overrun error(s)"
-    return None
-
-
-def judged(proc, needs: str):
-    """A nested run that did not judge fails the test that needed its verdict, with the reason."""
-    why = not_judged(proc, needs)
-    if why is not None:
-        pytest.fail(f"the nested harness run did not judge the HCU ({why}), also at the lowest time scale: "
-                    f"the proof was not made\n{proc.stdout[-2000:]}")
-    return proc
-
-
-def judged_run(tmp_path, selection, hcu_cmd, needs: str, extra=(), knowledge="ours", scale=SCALE, timeout_s=600):
-    """`run_harness` at `scale`, and again at each lower scale of FALLBACK_SCALES while it did not give the
-    verdict it `needs` (`not_judged`: a loaded host); the first run that did is returned, else the test fails."""
-    scales = [scale] + [s for s in FALLBACK_SCALES if float(s) < float(scale)]
-    for scale in scales:
-        where = tmp_path / f"at-{scale}x"
-        where.mkdir()
-        proc, junit, out = run_harness(where, selection, hcu_cmd, scale, extra, knowledge, timeout_s)
-        if not_judged(proc, needs) is None:
-            return proc, junit, out
-    judged(proc, needs)
-
-
-def run_harness(tmp_path, selection, hcu_cmd, scale=SCALE, extra=(), knowledge="ours", timeout_s=600):
-    """A nested harness run; with `hcu_cmd` the bench's driver is told `knowledge` (ours: our HCU
-    with one fault has our pedal map), or None: the harness's default for an HCU not ours (learn)."""
-    junit = tmp_path / "junit.xml"
-    out = tmp_path / "results"
-    selections = [selection] if isinstance(selection, str) else list(selection)
-    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selections, "--time-scale", scale,
-               "--harness-out", str(out), "--junitxml", str(junit), *extra]
-    if hcu_cmd:
-        command += ["--hcu-cmd", hcu_cmd]
-        if knowledge is not None and "--hcu-knowledge" not in extra:
-            command += ["--hcu-knowledge", knowledge]
-    proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
-    return proc, junit, out
 
 
 @pytest.mark.parametrize("fault", sorted(CASES))
@@ -221,6 +151,7 @@ def test_an_hcu_already_on_the_bus_is_judged_with_hcu_external(tmp_path):
             proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                                    "harness/test_commands.py::test_command_periods_match_the_dbc",
                                    "--interface", "embedded", "--channel", channel, "--hcu-external",
+                                   "--hcu-knowledge", "ours",      # it is ours: no warm-up to learn its map
                                    "--time-scale", "1", "--harness-out", str(tmp_path / "results"),
                                    "--junitxml", str(junit)], cwd=ROOT, capture_output=True, text=True, timeout=300)
         finally:
@@ -247,18 +178,9 @@ def test_an_hcu_starved_of_its_core_is_an_error_not_a_failure(tmp_path):
     assert errors and "for a CPU (runnable, not running)" in errors[0], errors
 
 
-PLAIN = ROOT / "tests" / "hcus" / "plain_hcu.py"
 PLAIN_SELECTION = ["harness/test_commands.py::test_command_periods_match_the_dbc",
                    "harness/test_commands.py::test_command_frames_carry_valid_crcs_and_counters",
                    "harness/test_functions.py::test_launch_from_standstill_reaches_the_target_speed"]
-
-
-def without_isg_hil(script: Path) -> str:
-    """A command that runs `script` as a process with only public libraries would
-    (tests/hcus/isolated.py: no isg_hil importable, the environment's PYTHON* variables ignored)."""
-    import sysconfig
-
-    return f"{sys.executable} -I -S {ROOT / 'tests' / 'hcus' / 'isolated.py'} {sysconfig.get_paths()['purelib']} {script}"
 
 
 @pytest.fixture(scope="module")
@@ -308,45 +230,3 @@ def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sa
     proc, _ = plain_hcu_runs["ours"]
     judged(proc, "failure")
     assert proc.returncode == 1 and "REQ-FUN-1: the car reached" in proc.stdout, proc.stdout[-3000:]
-
-
-def verdicts(junit: Path) -> dict[str, str]:
-    """Each test of a nested run's JUnit report by node ID: passed, failed, error (the bench's, as the
-    plugin reports an attempt that was never clean) or skipped."""
-    out = {}
-    for case in ET.parse(junit).getroot().iter("testcase"):
-        node = f"{case.get('classname', '').replace('.', '/')}.py::{case.get('name', '')}"
-        out[node] = next((verdict for tag, verdict in (("failure", "failed"), ("error", "error"), ("skipped", "skipped"))
-                          if list(case.iter(tag))), "passed")
-    return out
-
-
-def test_the_whole_harness_passes_an_hcu_it_is_not_told_of(tmp_path):
-    """The plain HCU (python-can, cantools, can-isotp and udsoncan; isg_hil refused at import) with a
-    progressive pedal map (alpha^2.2) and regeneration nobody told the bench, through the socketcand
-    endpoint: by default the bench's driver learns it in a warm-up on the NEDC's first ECE-15 and
-    starts each bench from there, and every requirement of harness/ passes, its diagnostics too: an
-    HCU written from the DBC and harness/requirements.toml alone is judged on what it does, not on
-    what the bench assumed of it. The report says what the driver knew. A test the bench could not
-    judge (an error: it overran, or this normal-priority HCU waited for a CPU, in every attempt) is
-    driven again alone at each lower scale of FALLBACK_SCALES, after its own warm-up; a failure stands."""
-    command = f"{without_isg_hil(PLAIN)} --pedal progressive:2.2 --regen1 8 --regen2 35 --regen-min-rpm 1200"
-    extra = ("--hcu-via", "socketcand")
-    (tmp_path / "at-3x").mkdir()
-    proc, junit, out = run_harness(tmp_path / "at-3x", ["harness"], command, "3", extra, None, 1800)
-    assert "knew the HCU's pedal map and regeneration as: learned, in a warm-up on nedc_first_ece" in proc.stdout
-    warm_up = next(out.glob("warm-up-*"))
-    assert "pedal-map and" in next(warm_up.rglob("learned_hcu.toml")).read_text()
-    seen = verdicts(junit)
-    assert seen and any("test_diagnostics" in node for node in seen), "the diagnostics were not run"
-    tried = []
-    for scale in FALLBACK_SCALES:
-        again = sorted(node for node, v in seen.items() if v == "error")
-        if not again:
-            break
-        tried.append(f"{len(again)} at {scale}x")
-        (tmp_path / f"at-{scale}x").mkdir()
-        proc, junit, _ = run_harness(tmp_path / f"at-{scale}x", again, command, scale, extra, None, 1800)
-        seen.update({node: v for node, v in verdicts(junit).items() if node in again})
-    not_passed = {node: v for node, v in seen.items() if v != "passed"}
-    assert not not_passed, f"{not_passed} (driven again: {', '.join(tried) or 'none'})\n{proc.stdout[-3000:]}"
