@@ -31,9 +31,9 @@ def sched_fifo_permitted() -> bool:
     return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
 
 
-# 5x is what this 2-core machine keeps with SCHED_FIFO (BENCHMARKS.md, "The bench's own cost": at 8x
-# and 10x a fifth to a third of the plant's wakes come a step late); without it, 3x.
-SCALE = 5.0 if sched_fifo_permitted() else 3.0
+# 3x with SCHED_FIFO, the scale of the README's run and of CI's harness runs (at 5x a loaded 2-core
+# host let the plant's wakes come late and the HCU time out, and the equivalence below fail); without it, 2x.
+SCALE = 3.0 if sched_fifo_permitted() else 2.0
 
 
 def speeds(run_dir: Path) -> np.ndarray:
@@ -60,7 +60,7 @@ def hcu_children(parent_pid: int) -> list[int]:
 def bus_run(tmp_path_factory):
     """`isg-hil run` over 0-200 s at time scale SCALE, watched from outside while it runs. Where the
     plant did not keep the time scale (a loaded host), what depends on it is inconclusive, not failed."""
-    print(f"bus run at time scale {SCALE:g}" + ("" if SCALE == 5.0 else " (SCHED_FIFO not permitted here)"))
+    print(f"bus run at time scale {SCALE:g}" + ("" if SCALE == 3.0 else " (SCHED_FIFO not permitted here)"))
     base = tmp_path_factory.mktemp("bus")
     out, trace = base / "D", base / "T.log"
     proc = subprocess.Popen(ISG_HIL + ["run", "--cycle", "nedc", "--from", "0", "--to", "200", "--time-scale", str(SCALE),

@@ -5,7 +5,8 @@ each with a pedal map and regeneration torques drawn at random (progressive, reg
 flat), drive NEDC 0-200 s on the embedded bus twice: the driver learning (--hcu-knowledge learn)
 and the driver told the exact map (a description file written here). Learning must keep the car
 in the regulation's band after the first 60 s (<= 2 % outside) with at most 1.2x the pedal
-switches of exact knowledge.
+switches of exact knowledge. The first draw is in the bus lane, the other four in the soak lane
+(`pytest -m soak tests`).
 
 A run in which the bench did not keep time judges nothing: on a loaded host (CPU stolen by the
 hypervisor, the HCU waiting for a CPU) the HCU misses frames, falls back to its safe state and the
@@ -29,8 +30,7 @@ PLAIN = ROOT / "tests" / "hcus" / "plain_hcu.py"
 sys.path.insert(0, str(PLAIN.parent))
 from plain_hcu import SHAPES  # noqa: E402  the maps the HCU runs: the exact description is written from them
 
-pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
-SCALES = ("5", "3", "2")
+SCALES = ("3", "2")
 MAX_SAFE_STATE_S = 1.0      # of 200 s: the HCU's safe state long enough to move the car
 KINDS = ("progressive", "regressive", "steep", "flat", "progressive")
 SHAPE_RANGE = {"progressive": (1.5, 2.5), "regressive": (1.5, 2.5), "steep": (1.4, 2.2), "flat": (0.65, 0.85)}
@@ -91,7 +91,10 @@ def drive_at(where: Path, hcu: dict, knowledge: str, scale: str) -> dict:
             "host_steal_pct": summary["bus"].get("host_steal_pct") or 0.0, "out": out}
 
 
-@pytest.mark.parametrize("i", range(len(KINDS)))
+# the first draw runs in the bus lane (pytest -m bus), the other four in the soak lane (pytest -m soak):
+# each draw is two 200 s runs, too long for the README's test command five times over
+@pytest.mark.parametrize("i", [pytest.param(0, marks=pytest.mark.bus)]
+                         + [pytest.param(i, marks=pytest.mark.soak) for i in range(1, len(KINDS))])
 def test_the_driver_learns_an_undisclosed_hcu(tmp_path, i):
     hcu = draw(i)
     exact = tmp_path / "described.toml"

@@ -18,7 +18,7 @@ TOLERANCES = ["--tol", "IsgTorqueRequest=5", "--tol", "EngineTorqueRequest=5", "
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     out = tmp_path_factory.mktemp("recording")
-    subprocess.run(ISG_HIL + ["run", "--cycle", "nedc", "--from", "0", "--to", "60", "--time-scale", "4",
+    subprocess.run(ISG_HIL + ["run", "--cycle", "nedc", "--from", "0", "--to", "60", "--time-scale", "3",
                               "--soc", "0.5", "--out", str(out), "--no-ui"], cwd=ROOT, check=True, capture_output=True, timeout=300)
     return out / "trace.log"
 
