@@ -119,6 +119,37 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     assert properties.get("attempts") == str(1 + len(re_run)), properties
 
 
+FALLBACK_TESTS = """
+import pytest
+
+
+@pytest.mark.requirement("REQ-COM-1", "command periods match GenMsgCycleTime")
+def test_judged_only_at_real_time(bench):
+    run = bench.start("launch_from_standstill")
+    run.sleep(0.5)
+    if bench.time_scale > 1:                       # above real time the bench freezes and the test fails
+        run.inject("bench_pause", pause_s=0.3)
+        run.sleep(0.5)
+        pytest.fail("REQ-COM-1: failed while the bench froze")
+"""
+
+
+def test_a_test_no_attempt_judged_is_judged_at_the_fallback_time_scale(tmp_path):
+    """--fallback-time-scale 1: a test whose bench overran in all 5 attempts at 3x is run again at
+    1x, where it passes; the pass stands, with its 6 tries and the scale in the table and JUnit."""
+    tests = tmp_path / "test_fallback.py"
+    tests.write_text(FALLBACK_TESTS)
+    proc, junit, _ = run_harness(tmp_path, str(tests), None, "3", ("--fallback-time-scale", "1"))
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output[-3000:]
+    assert "1 tests: 1 passed, 0 failed" in output and "6 (then 1x)" in output, output[-3000:]
+    case = next(ET.parse(junit).getroot().iter("testcase"))
+    assert not list(case.iter("failure")) and not list(case.iter("error")), output[-3000:]
+    properties = {p.get("name"): p.get("value") for p in case.iter("property")}
+    assert properties.get("attempts") == "6" and properties.get("fallback_time_scale") == "1.0", properties
+    assert properties["bench_overruns"].count("the bench overran by") == 5, properties
+
+
 def test_an_unmet_precondition_is_inconclusive_and_named(tmp_path):
     """The base13 variant never puts the ISG in torque mode: the fault tests cannot see a reaction,
     so their verdict is inconclusive (a skip that names the precondition), not a failure."""

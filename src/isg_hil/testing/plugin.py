@@ -35,7 +35,9 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
   stall of the bench delays or drops its frames, which can only make the HCU look worse); the
   JUnit property `bench_overrun_passed` says so. The table and the JUnit properties give the
   number of attempts. A test that could not observe the HCU in time (`run.too_slow`: a UDS answer
-  too late to decide a debounce window) counts as an overrun too.
+  too late to decide a debounce window) counts as an overrun too. With `--fallback-time-scale K`
+  a test that no attempt judged gets as many attempts again at K (a slower bench keeps time on a
+  loaded host); the table's tries and the JUnit property `fallback_time_scale` say so.
 - *error: HCU starved*: the same for an HCU under test that we started and that waited on the run
   queue (runnable, no CPU free) for `[bench] max_hcu_wait_hcu_cycles` or more in one stretch
   (`isg_hil.realtime.schedstat`): the machine's doing, not the HCU's. `--hcu-priority fifo:10`
@@ -59,6 +61,8 @@ from isg_hil.testing.busview import CATCH_UP_S
 from isg_hil.shell.faults import Fault
 
 RESULTS_KEY = pytest.StashKey[list]()
+# the time scale of a fallback round (`--fallback-time-scale`), set by the protocol while it runs
+FALLBACK_SCALE_KEY = pytest.StashKey[float]()
 LIMITS_KEY = pytest.StashKey[dict]()
 INCONCLUSIVE = "inconclusive: "
 # the learning driver's warm-up: the NEDC's first ECE-15 drives the pedal map's low and middle travel
@@ -88,6 +92,10 @@ def pytest_addoption(parser):
                      "SCHED_FIFO 10 itself), fifo:N or rr:N (fifo:10 = the bench's own class)")
     g.addoption("--time-scale", type=float, default=1.0, metavar="K",
                 help="run K times faster than wall time (1 for a real HCU; default 1)")
+    g.addoption("--fallback-time-scale", type=float, default=None, metavar="K",
+                help="a test whose every attempt the bench could not judge (it overran, or the HCU waited for a "
+                     "CPU) is run again, as many attempts, at K (< --time-scale; 1 is real time); the report "
+                     "gives the scale that judged it (not with --hcu-external)")
     g.addoption("--dbc", type=Path, default=None, help="bus contract (default dbc/isg_hybrid.dbc)")
     g.addoption("--plant-fmu", type=Path, default=None, metavar="PATH.fmu",
                 help="an FMI 2.0 co-simulation FMU as the bench's plant (docs/fmu.md); needs --fmu-map")
@@ -204,6 +212,9 @@ def hil(pytestconfig):
     opt = pytestconfig.getoption
     if not opt("time_scale") > 0:
         pytest.exit(f"--time-scale must be > 0, got {opt('time_scale')}", returncode=4)
+    if opt("fallback_time_scale") is not None and not 0 < opt("fallback_time_scale") < opt("time_scale"):
+        pytest.exit(f"--fallback-time-scale must be > 0 and below --time-scale {opt('time_scale'):g}, "
+                    f"got {opt('fallback_time_scale'):g}", returncode=4)
     try:
         scheduling = parse_scheduling_class(opt("hcu_priority"))
         scheduling.check_permitted()
@@ -348,10 +359,11 @@ class BenchRun:
 
 
 class HarnessBench:
-    """What the `bench` fixture gives a test: `start(scenario)`."""
+    """What the `bench` fixture gives a test: `start(scenario)`, at `time_scale` (the session's, or
+    `--fallback-time-scale` in a fallback round)."""
 
-    def __init__(self, hil: HilSession, out: Path):
-        self.hil, self.out = hil, out
+    def __init__(self, hil: HilSession, out: Path, time_scale: float):
+        self.hil, self.out, self.time_scale = hil, out, time_scale
         self.runs: list[BenchRun] = []
         self.stack = ExitStack()
 
@@ -372,7 +384,7 @@ class HarnessBench:
             sc = dataclasses.replace(sc, soc=soc)
         out = self.out / (scenario if not any(r.scenario == scenario for r in self.runs) else f"{scenario}-{len(self.runs)}")
         out.mkdir(parents=True, exist_ok=True)
-        scale = hil.time_scale
+        scale = self.time_scale
         view_bus = open_bus(hil.bus_config)
         self.stack.callback(_shutdown, view_bus)
         view = BusView(view_bus, hil.contract, scale)
@@ -436,7 +448,7 @@ def _warm_up(hil: HilSession) -> None:
     out = Path(hil.option("harness_out")) / f"warm-up-{os.getpid()}"
     if out.exists():
         shutil.rmtree(out)
-    harness = HarnessBench(hil, out)
+    harness = HarnessBench(hil, out, hil.time_scale)
     try:
         run = harness.start(WARM_UP_SCENARIO)
         summary = run.wait_done()
@@ -460,7 +472,7 @@ def bench(hil, request):
     out = _test_dir(Path(hil.option("harness_out")), request.node.nodeid)
     if out.exists():
         shutil.rmtree(out)
-    harness = HarnessBench(hil, out)
+    harness = HarnessBench(hil, out, request.config.stash.get(FALLBACK_SCALE_KEY, hil.time_scale))
     request.node.stash[BENCH_KEY] = harness
     started = time.monotonic()
     yield harness
@@ -590,36 +602,56 @@ def hcu_starved(waits, time_scale: float, max_wait_hcu_cycles: float, hcu_cycle_
             f"{time_scale:g}; --hcu-priority fifo:10 gives it the bench's class)")
 
 
-@pytest.hookimpl(tryfirst=True)
-def pytest_runtest_protocol(item, nextitem):
-    """Run a harness test again while its bench overran, up to `[bench] attempts` times."""
-    if "bench" not in getattr(item, "fixturenames", ()):
-        return None
+def _attempts(item, nextitem, attempts: int, overruns: list):
+    """Up to `attempts` runs of the test while its bench overran (each overrun appended to `overruns`):
+    the last attempt's reports and its overrun (None: a clean attempt)."""
     from _pytest.runner import runtestprotocol
 
-    attempts = max(1, _bench_limits(item.config)["attempts"])
-    item.ihook.pytest_runtest_logstart(nodeid=item.nodeid, location=item.location)
-    overruns = []
-    for attempt in range(1, attempts + 1):
+    for _ in range(attempts):
         item.user_properties.clear()                 # the properties of the attempt that stands
         reports = runtestprotocol(item, nextitem=nextitem, log=False)
         overrun = next((r.isg_hil_overrun for r in reports if getattr(r, "isg_hil_overrun", None)), None)
         if overrun is None:
             break
         overruns.append(overrun)
+    return reports, overrun
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Run a harness test again while its bench overran, up to `[bench] attempts` times, and as many
+    times again at `--fallback-time-scale` if none was clean."""
+    if "bench" not in getattr(item, "fixturenames", ()):
+        return None
+    attempts = max(1, _bench_limits(item.config)["attempts"])
+    item.ihook.pytest_runtest_logstart(nodeid=item.nodeid, location=item.location)
+    overruns = []
+    reports, overrun = _attempts(item, nextitem, attempts, overruns)
+    fallback, judged_at = item.config.getoption("fallback_time_scale"), None
+    if overrun is not None and fallback is not None and not item.config.getoption("hcu_external"):
+        item.config.stash[FALLBACK_SCALE_KEY] = fallback
+        try:
+            reports, overrun = _attempts(item, nextitem, attempts, overruns)
+        finally:
+            del item.config.stash[FALLBACK_SCALE_KEY]
+        judged_at = fallback
+    tried = len(overruns) + (overrun is None)
     result = _verdict(item).result
     for report in reports:
         if report.when == "teardown":                # JUnit takes a test's properties from its teardown
-            report.user_properties.append(("attempts", attempt))
+            report.user_properties.append(("attempts", tried))
+            if judged_at is not None:
+                report.user_properties.append(("fallback_time_scale", judged_at))
             if overruns:
                 report.user_properties.append(("bench_overruns", " | ".join(overruns)))
             if result is not None:
                 # an attribute of the report, so that pytest-xdist carries it to the controller
-                report.isg_hil_result = {**result, "attempts": attempt}
+                report.isg_hil_result = {**result, "attempts": tried, "fallback_time_scale": judged_at}
         if overrun is not None and report.when == "call":
             # every attempt overran: an error of the bench, not a failure of the HCU
             report.outcome, report.when = "failed", "setup"
-            report.longrepr = f"{overrun}; {attempts} attempt(s), none clean"
+            also = f", {attempts} more at {judged_at:g}x" if judged_at is not None else ""
+            report.longrepr = f"{overrun}; {attempts} attempt(s){also}, none clean"
         item.ihook.pytest_runtest_logreport(report=report)
     item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
     return True
@@ -637,7 +669,7 @@ def pytest_runtest_makereport(item, call):
     if harness is None:
         return
     limits = _bench_limits(item.config)
-    scale = harness.hil.time_scale
+    scale = harness.time_scale
     relay = harness.hil.relay_watch
     cycle_s = harness.hil.hcu_cycle_s
     overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"],
@@ -677,7 +709,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     for r in results:
         outcome = r["outcome"]
         table.add_row(r["requirement"], r["test"], r["scenarios"],
-                      f"[{style.get(outcome, 'yellow')}]{shown.get(outcome, outcome)}[/]", str(r["attempts"]),
+                      f"[{style.get(outcome, 'yellow')}]{shown.get(outcome, outcome)}[/]",
+                      str(r["attempts"]) + (f" (then {r['fallback_time_scale']:g}x)" if r.get("fallback_time_scale") else ""),
                       f"{r['seconds']:.1f}", "\n".join(r["traces"]))
     text, tty = io.StringIO(), bool(terminalreporter.isatty)
     Console(file=text, width=max(100, shutil.get_terminal_size().columns), force_terminal=tty,
