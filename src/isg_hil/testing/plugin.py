@@ -627,30 +627,30 @@ def pytest_runtest_protocol(item, nextitem):
     item.ihook.pytest_runtest_logstart(nodeid=item.nodeid, location=item.location)
     overruns = []
     reports, overrun = _attempts(item, nextitem, attempts, overruns)
-    fallback, judged_at = item.config.getoption("fallback_time_scale"), None
+    fallback, fell_back_to = item.config.getoption("fallback_time_scale"), None
     if overrun is not None and fallback is not None and not item.config.getoption("hcu_external"):
         item.config.stash[FALLBACK_SCALE_KEY] = fallback
         try:
             reports, overrun = _attempts(item, nextitem, attempts, overruns)
         finally:
             del item.config.stash[FALLBACK_SCALE_KEY]
-        judged_at = fallback
+        fell_back_to = fallback
     tried = len(overruns) + (overrun is None)
     result = _verdict(item).result
     for report in reports:
         if report.when == "teardown":                # JUnit takes a test's properties from its teardown
             report.user_properties.append(("attempts", tried))
-            if judged_at is not None:
-                report.user_properties.append(("fallback_time_scale", judged_at))
+            if fell_back_to is not None:
+                report.user_properties.append(("fallback_time_scale", fell_back_to))
             if overruns:
                 report.user_properties.append(("bench_overruns", " | ".join(overruns)))
             if result is not None:
                 # an attribute of the report, so that pytest-xdist carries it to the controller
-                report.isg_hil_result = {**result, "attempts": tried, "fallback_time_scale": judged_at}
+                report.isg_hil_result = {**result, "attempts": tried, "fallback_time_scale": fell_back_to}
         if overrun is not None and report.when == "call":
             # every attempt overran: an error of the bench, not a failure of the HCU
             report.outcome, report.when = "failed", "setup"
-            also = f", {attempts} more at {judged_at:g}x" if judged_at is not None else ""
+            also = f", {attempts} more at {fell_back_to:g}x" if fell_back_to is not None else ""
             report.longrepr = f"{overrun}; {attempts} attempt(s){also}, none clean"
         item.ihook.pytest_runtest_logreport(report=report)
     item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
