@@ -30,7 +30,7 @@ PLAIN = ROOT / "tests" / "hcus" / "plain_hcu.py"
 sys.path.insert(0, str(PLAIN.parent))
 from plain_hcu import SHAPES  # noqa: E402  the maps the HCU runs: the exact description is written from them
 
-SCALES = ("3", "2")
+SCALES = ("3", "2", "1")
 MAX_SAFE_STATE_S = 1.0      # of 200 s: the HCU's safe state long enough to move the car
 KINDS = ("progressive", "regressive", "steep", "flat", "progressive")
 SHAPE_RANGE = {"progressive": (1.5, 2.5), "regressive": (1.5, 2.5), "steep": (1.4, 2.2), "flat": (0.65, 0.85)}

@@ -49,8 +49,8 @@ def test_a_trace_cut_mid_line_replays_its_complete_lines_and_a_corrupt_one_is_on
     lines = recording.read_text().splitlines(keepends=True)
     cut = tmp_path / "cut.log"
     cut.write_text("".join(lines[: len(lines) // 2]) + lines[len(lines) // 2][:17])      # killed mid-line
-    code, diffs, err = replay(cut, "--time-scale", "4")        # no summary.json beside it to say so
-    assert code == 0 and f"the last line ({len(lines) // 2 + 1}) is cut short" in err, err
+    code, diffs, err = replay(cut, "--time-scale", "3")        # no summary.json beside it to say so
+    assert code == 0 and f"the last line ({len(lines) // 2 + 1}) is cut short" in err, [d for d in diffs if not d["ok"]] or err
     assert all(d["compared"] > 2000 for d in diffs)
 
     corrupt = tmp_path / "corrupt.log"
