@@ -2,7 +2,9 @@
 
 A line starting with `! ` must fail (the docs show a failing run on purpose). Blocks marked
 ```text are shown but not run here (they need vcan0, root or a real CAN adapter; the vcan ones are
-run by tools/vcan-check.sh in a VM).
+run by tools/vcan-check.sh in a VM). The bus lane runs every page's commands but the acceptance
+harness's own runs (`pytest harness/...`), which the README's test command runs whole against our
+HCU; the soak lane runs the pages that have such runs, every command of them.
 """
 
 import re
@@ -14,6 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = sorted((ROOT / "docs").glob("*.md"))
+HARNESS_RUN = re.compile(r"-m pytest\b.*\sharness(?:/\S*)?(?:\s|$)")   # harness/ as an argument
 
 
 def commands(page: Path) -> list[str]:
@@ -46,11 +49,32 @@ def run_as_written(where: str, line: str) -> None:
         assert ok, f"{where}: {command}\n{proc.stdout[-1500:]}\n{proc.stderr[-1500:]}"
 
 
+def runs_the_harness(line: str) -> bool:
+    return HARNESS_RUN.search(line) is not None
+
+
 @pytest.mark.bus
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_the_commands_of_a_page_run_as_written(page):
     for line in commands(page):
+        if not runs_the_harness(line):
+            run_as_written(page.name, line)
+
+
+@pytest.mark.soak
+@pytest.mark.parametrize("page", [p for p in PAGES if any(map(runs_the_harness, commands(p)))], ids=lambda p: p.name)
+def test_a_page_with_harness_runs_runs_as_written(page):
+    for line in commands(page):
         run_as_written(page.name, line)
+
+
+def test_the_harness_runs_of_the_docs_are_told_apart():
+    """What the bus lane leaves to the soak lane is the harness's runs and nothing else."""
+    assert runs_the_harness(".venv/bin/python -m pytest harness/test_diagnostics.py --time-scale 3 -q")
+    assert runs_the_harness("! .venv/bin/python -m pytest -q harness --hcu-cmd x")
+    assert not runs_the_harness(".venv/bin/isg-hil run --to 20 --time-scale 3 --no-ui --out runs/docs-harness")
+    assert not runs_the_harness(".venv/bin/python -m pytest -q tests/test_codec.py --harness-out runs/x")
+    assert {p.name for p in PAGES if any(map(runs_the_harness, commands(p)))} >= {"harness.md", "diagnostics.md"}
 
 
 @pytest.mark.bus

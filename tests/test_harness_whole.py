@@ -1,11 +1,14 @@
-"""The whole harness against an HCU the bench is not told of: the soak lane (`pytest -m soak tests`).
+"""The whole harness against an HCU the bench is not told of, and against the ECMS HCU: the soak
+lane (`pytest -m soak tests`).
 
-About 10 to 15 minutes here (a warm-up in which the bench's driver learns the HCU, then all of
-harness/ at 3x, then what the bench could not judge again at lower scales), so it is not in the
-README's test command; the bus lane's `tests/test_harness.py` drives the same plain HCU through
-the same endpoint on a selection, and the README's command runs the whole harness against our
-HCU and the ECMS HCU.
+The first takes about 10 to 15 minutes here (a warm-up in which the bench's driver learns the HCU,
+then all of harness/ at 3x, then what the bench could not judge again at lower scales), the second
+about 6, so neither is in the README's test command; the bus lane's `tests/test_harness.py` drives
+the same plain HCU through the same endpoint on a selection, and the README's command runs the
+whole harness against our rule-based HCU.
 """
+
+import sys
 
 import pytest
 from nested_harness import FALLBACK_SCALES, PLAIN, run_harness, verdicts, without_isg_hil
@@ -42,3 +45,16 @@ def test_the_whole_harness_passes_an_hcu_it_is_not_told_of(tmp_path):
         seen.update({node: v for node, v in verdicts(junit).items() if node in again})
     not_passed = {node: v for node, v in seen.items() if v != "passed"}
     assert not not_passed, f"{not_passed} (driven again: {', '.join(tried) or 'none'})\n{proc.stdout[-3000:]}"
+
+
+def test_the_whole_harness_passes_the_ecms_hcu(tmp_path):
+    """Our ECMS HCU (`isg-hil hcu --strategy ecms`) behind the bus as the rule-based one is: every
+    requirement of harness/ passes at 3x, a test the bench could not judge there run again at 1x
+    (the plugin's --fallback-time-scale), the bench's driver told our pedal map and regeneration,
+    which the ECMS HCU shares."""
+    ecms = f"{sys.executable} -m isg_hil.cli hcu --strategy ecms"
+    proc, junit, _ = run_harness(tmp_path, ["harness"], ecms, "3", ("--fallback-time-scale", "1"), "ours", 1800)
+    seen = verdicts(junit)
+    assert seen and any("test_diagnostics" in node for node in seen), "the diagnostics were not run"
+    not_passed = {node: v for node, v in seen.items() if v != "passed"}
+    assert proc.returncode == 0 and not not_passed, f"{not_passed}\n{proc.stdout[-3000:]}"

@@ -5,8 +5,8 @@ each with a pedal map and regeneration torques drawn at random (progressive, reg
 flat), drive NEDC 0-200 s on the embedded bus twice: the driver learning (--hcu-knowledge learn)
 and the driver told the exact map (a description file written here). Learning must keep the car
 in the regulation's band after the first 60 s (<= 2 % outside) with at most 1.2x the pedal
-switches of exact knowledge. The first draw is in the bus lane, the other four in the soak lane
-(`pytest -m soak tests`).
+switches of exact knowledge. Each draw is two 200 s runs at 3x, over two minutes of real time: the
+five are in the soak lane (`pytest -m soak tests`); the default lane tests the learner offline.
 
 A run in which the bench did not keep time judges nothing: on a loaded host (CPU stolen by the
 hypervisor, the HCU waiting for a CPU) the HCU misses frames, falls back to its safe state and the
@@ -91,10 +91,8 @@ def drive_at(where: Path, hcu: dict, knowledge: str, scale: str) -> dict:
             "host_steal_pct": summary["bus"].get("host_steal_pct") or 0.0, "out": out}
 
 
-# the first draw runs in the bus lane (pytest -m bus), the other four in the soak lane (pytest -m soak):
-# each draw is two 200 s runs, too long for the README's test command five times over
-@pytest.mark.parametrize("i", [pytest.param(0, marks=pytest.mark.bus)]
-                         + [pytest.param(i, marks=pytest.mark.soak) for i in range(1, len(KINDS))])
+@pytest.mark.soak
+@pytest.mark.parametrize("i", range(len(KINDS)))
 def test_the_driver_learns_an_undisclosed_hcu(tmp_path, i):
     hcu = draw(i)
     exact = tmp_path / "described.toml"

@@ -71,10 +71,11 @@ def bus_summary(tmp_path, name, *extra):
     return json.loads((out / "summary.json").read_text()), done.stdout
 
 
-@pytest.mark.bus
+@pytest.mark.soak
 def test_on_the_bus_the_fmu_plant_matches_the_native_plant_within_half_a_percent(ours, tmp_path):
     """NEDC 0-200 s at 3x, our HCU: two real-time runs (frames arrive at slightly different plant
-    steps in each), so within 0.5 %, not bit for bit."""
+    steps in each), so within 0.5 %, not bit for bit. Two minutes of real time: the soak lane; the
+    bus lane drives the FMU plant on the bus in the harness test below and in docs/fmu.md."""
     native, _ = bus_summary(tmp_path, "native")
     fmu, printed = bus_summary(tmp_path, "fmu", "--plant-fmu", str(ours[0]), "--fmu-map", str(ours[1]))
     assert fmu["plant"]["fmu"] == str(ours[0]) and fmu["plant"]["outputs_not_given"] == []
