@@ -53,6 +53,9 @@ def runs_the_harness(line: str) -> bool:
     return HARNESS_RUN.search(line) is not None
 
 
+WITH_HARNESS_RUNS = [p for p in PAGES if any(map(runs_the_harness, commands(p)))]
+
+
 @pytest.mark.bus
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_the_commands_of_a_page_run_as_written(page):
@@ -62,7 +65,7 @@ def test_the_commands_of_a_page_run_as_written(page):
 
 
 @pytest.mark.soak
-@pytest.mark.parametrize("page", [p for p in PAGES if any(map(runs_the_harness, commands(p)))], ids=lambda p: p.name)
+@pytest.mark.parametrize("page", WITH_HARNESS_RUNS, ids=lambda p: p.name)
 def test_a_page_with_harness_runs_runs_as_written(page):
     for line in commands(page):
         run_as_written(page.name, line)
@@ -74,7 +77,7 @@ def test_the_harness_runs_of_the_docs_are_told_apart():
     assert runs_the_harness("! .venv/bin/python -m pytest -q harness --hcu-cmd x")
     assert not runs_the_harness(".venv/bin/isg-hil run --to 20 --time-scale 3 --no-ui --out runs/docs-harness")
     assert not runs_the_harness(".venv/bin/python -m pytest -q tests/test_codec.py --harness-out runs/x")
-    assert {p.name for p in PAGES if any(map(runs_the_harness, commands(p)))} >= {"harness.md", "diagnostics.md"}
+    assert {p.name for p in WITH_HARNESS_RUNS} >= {"harness.md", "diagnostics.md"}
 
 
 @pytest.mark.bus
