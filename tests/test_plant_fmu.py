@@ -114,6 +114,20 @@ def test_a_plant_fmu_that_is_not_ours_drives_a_cycle(simple, tmp_path):
     assert "not given by the" in done.stdout                         # the table says which figures are 0
 
 
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind to see a write into freed memory")
+def test_a_pythonfmu_plant_that_is_not_ours_exits_without_touching_freed_memory(simple):
+    """PythonFMU 0.7.0's binary frees its state twice at process exit (`fmu.pythonfmu_exit`); an FMU
+    that is not ours does not release it itself, so the loader must. glibc aborts on it only now
+    and then (CI: `simulate` with this FMU, exit -6, "corrupted double-linked list"); valgrind
+    sees the read of the freed block in `finalizePythonInterpreter` in every run without the release."""
+    script = ("import sys\nfrom isg_hil.fmu.plant_fmu import FmuPlant\n"
+              "FmuPlant(sys.argv[1], sys.argv[2], 0.001).close()\n")
+    done = subprocess.run(["valgrind", "-q", "--undef-value-errors=no", sys.executable, "-c", script, str(simple),
+                           str(SIMPLE_MAP)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert "finalizePythonInterpreter" not in done.stderr, done.stderr[-3000:]
+    assert done.returncode == 0, done.stderr[-2000:]
+
 def rewritten(fmu: Path, where: Path, name: str, edit) -> Path:
     """A copy of `fmu` whose modelDescription.xml went through `edit`."""
     out = where / name

@@ -34,6 +34,7 @@ from pathlib import Path
 
 from isg_hil.config import read_toml
 from isg_hil.fmu.export import FmuError
+from isg_hil.fmu.pythonfmu_exit import release_state_at_exit
 from isg_hil.plant.boundary import INPUTS, OUTPUTS, Port
 
 REQUIRED_OUTPUTS = ("crank_speed", "vehicle_speed", "soc", "clutch_slip")
@@ -106,8 +107,10 @@ class FmuPlant:
         if not instantiate:
             return
         self._tmp = tempfile.mkdtemp(prefix="isg-hil-fmu-")
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(self.path), unzipdir=self._tmp),
+        unzipped = fmpy.extract(str(self.path), unzipdir=self._tmp)
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="plant")
+        release_state_at_exit(Path(unzipped) / "resources")    # any PythonFMU plant, not only ours
         self.time = 0.0
         try:
             self.fmu.instantiate()

@@ -12,7 +12,9 @@ symbols mark it NODELETE, so both run at exit).
 In a Python host (FMPy, or our own `--plant-fmu` loader) the state was never the library's to
 create: the host's interpreter was already running. Calling `finalizePythonInterpreter` once from
 Python's atexit, while that interpreter still runs, drops the global reference cleanly (instances
-still alive hold their own); both exit-time paths then find it empty. A C host (fmusim, Simulink)
+still alive hold their own); both exit-time paths then find it empty. Our FMU registers that call
+itself (for FMPy); the `--plant-fmu` loader registers it for any FMU it loads, since a PythonFMU
+plant that is not ours has the same defect and does not. A C host (fmusim, Simulink)
 has PythonFMU start the interpreter, whose own shutdown runs Python's atexit from inside that
 release: there nothing is registered.
 """
@@ -37,7 +39,7 @@ def release_state_at_exit(resources: Path | None) -> None:
     """For the FMU whose resources are `resources`: release its binary's global state at Python's exit."""
     if resources is None or not python_host() or not sys.platform.startswith("linux"):
         return
-    for binary in sorted((Path(resources).parent / "binaries" / "linux64").glob("*.so")):
+    for binary in sorted((Path(resources).resolve().parent / "binaries" / "linux64").glob("*.so")):
         if str(binary) in _registered:
             continue
         try:
