@@ -114,7 +114,6 @@ def test_a_plant_fmu_that_is_not_ours_drives_a_cycle(simple, tmp_path):
     assert "not given by the" in done.stdout                         # the table says which figures are 0
 
 
-
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind to see a write into freed memory")
 def test_a_pythonfmu_plant_that_is_not_ours_exits_without_touching_freed_memory(simple):
     """PythonFMU 0.7.0's binary frees its state twice at process exit (`fmu.pythonfmu_exit`); an FMU
@@ -127,6 +126,7 @@ def test_a_pythonfmu_plant_that_is_not_ours_exits_without_touching_freed_memory(
                            str(SIMPLE_MAP)], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert "finalizePythonInterpreter" not in done.stderr, done.stderr[-3000:]
     assert done.returncode == 0, done.stderr[-2000:]
+
 
 def rewritten(fmu: Path, where: Path, name: str, edit) -> Path:
     """A copy of `fmu` whose modelDescription.xml went through `edit`."""
