@@ -99,6 +99,12 @@ class MessageCodec:
         self.crc_signal = f"{self.name}_CRC"
         self.counter_signal = f"{self.name}_Counter"
         self.layout = [(b, *_intel_layout(message.get_signal_by_name(b.signal))) for b in bindings]
+        # per signal, what a decode needs in the order it needs it: a raw value becomes the DBC's
+        # physical value as every cantools conversion of a numeric signal computes it
+        # (raw * scale + offset; choices are not decoded), then the field's SI value
+        self.decoding = [(b.field, start, mask, sign, conversion.scale, conversion.offset, b.minimum, b.maximum,
+                          b.to_si, None if b.kind is float else b.kind)
+                         for b, conversion, start, mask, sign in self.layout]
 
     def encode(self, source, counter: int) -> bytes:
         """The frame payload for the fields of `source`, with `counter` and its CRC.
@@ -115,15 +121,6 @@ class MessageCodec:
         payload[0] = self.crc(payload)
         return bytes(payload)
 
-    def _values(self, payload: bytes):
-        """(binding, physical DBC value) of each signal of a frame of the right length."""
-        bits = int.from_bytes(payload, "little")
-        for b, conversion, start, mask, sign in self.layout:
-            raw = (bits >> start) & mask
-            if raw & sign:
-                raw -= mask + 1
-            yield b, conversion.raw_to_scaled(raw, False)
-
     def crc_ok(self, payload: bytes) -> bool:
         return len(payload) == self.length and payload[0] == self.crc(payload)
 
@@ -133,21 +130,33 @@ class MessageCodec:
 
     def decode_into(self, payload: bytes, target) -> None:
         """Write the frame's signals into the fields of `target` (decoded once, in SI units)."""
-        for b, physical in self._values(payload):
-            value = physical * b.to_si
-            setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
+        for field, value in self._fields(payload, False):
+            setattr(target, field, value)
 
     def decode_plausible_into(self, payload: bytes, target) -> bool:
         """Like `decode_into`, but only if every signal lies inside its DBC range; False otherwise
         (an implausible frame is used no more than a corrupt one, and `target` is left untouched)."""
-        values = list(self._values(payload))
-        for b, physical in values:
-            if not b.minimum <= physical <= b.maximum:
-                return False
-        for b, physical in values:
-            value = physical * b.to_si
-            setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
+        fields = self._fields(payload, True)
+        if fields is None:
+            return False
+        for field, value in fields:
+            setattr(target, field, value)
         return True
+
+    def _fields(self, payload: bytes, plausible_only: bool) -> list | None:
+        """(field, SI value) of each signal of a frame of the right length; None when
+        `plausible_only` and a signal lies outside its DBC range."""
+        bits = int.from_bytes(payload, "little")
+        fields = []
+        for field, start, mask, sign, scale, offset, minimum, maximum, to_si, kind in self.decoding:
+            raw = (bits >> start) & mask
+            if raw & sign:
+                raw -= mask + 1
+            physical = raw * scale + offset
+            if plausible_only and not minimum <= physical <= maximum:
+                return None
+            fields.append((field, physical * to_si if kind is None else kind(round(physical * to_si))))
+        return fields
 
     def apply_safe_values(self, target) -> None:
         for b in self.bindings:

@@ -41,7 +41,7 @@ class MessageSupervisor:
         if len(payload) != self.codec.length:
             self.length_errors += 1
             return False
-        if not self.codec.crc_ok(payload):
+        if payload[0] != self.codec.crc(payload):          # `crc_ok` without its length check, done above
             self.crc_errors += 1
             return False
         counter = self.codec.counter(payload)

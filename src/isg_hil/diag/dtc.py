@@ -163,10 +163,12 @@ class FaultMemory:
 
     def __init__(self, table: list[DtcDefinition], settings: HcuDiagnostics):
         self.table = table
-        self.by_monitor = {d.monitor: d for d in table}
         self.confirm_cycles = int(settings.confirm_cycles)
         self.aging_cycles = int(settings.aging_cycles)
         self.entries = {d.number: _Entry() for d in table}
+        # monitor -> (definition, entry, +fail_cycles, -pass_cycles): what `report` needs, looked up once
+        self.slots = {d.monitor: (d, self.entries[d.number], d.debounce.fail_cycles, -d.debounce.pass_cycles)
+                      for d in table if d.debounce is not None}
         self.operation_cycle = 0
         self.changed = True                  # something the memory file must keep has changed
 
@@ -217,20 +219,23 @@ class FaultMemory:
     # --- monitors ------------------------------------------------------------------------------
     def report(self, monitor: str, failed: bool) -> None:
         """One HCU cycle's test result of `monitor`: failed (True) or passed (False)."""
-        definition = self.by_monitor.get(monitor)
-        if definition is None:
+        slot = self.slots.get(monitor)
+        if slot is None:
             return
-        e = self.entries[definition.number]
-        d = definition.debounce
+        definition, e, fail_at, pass_at = slot
         if failed:
+            if e.counter == fail_at:
+                return                      # saturated: its status bits already say failed
             e.counter = max(e.counter, 0) + 1                # jump to zero from the passed side
-            if e.counter >= d.fail_cycles:
-                e.counter = int(d.fail_cycles)
+            if e.counter >= fail_at:
+                e.counter = int(fail_at)
                 self._failed(definition, e)
         else:
+            if e.counter == pass_at:
+                return                      # saturated: its status bits already say passed
             e.counter = min(e.counter, 0) - 1
-            if e.counter <= -d.pass_cycles:
-                e.counter = -int(d.pass_cycles)
+            if e.counter <= pass_at:
+                e.counter = int(pass_at)
                 self._passed(e)
 
     def _failed(self, definition: DtcDefinition, e: _Entry) -> None:

@@ -49,6 +49,7 @@ class ServerTransport:
                 address=isotp.Address(isotp.AddressingMode.Normal_11bits, rxid=ids.functional, txid=ids.response),
                 error_handler=self._error, params=PARAMS)
         self.ids_handled = {ids.request} | ({ids.functional} if ids.functional is not None else set())
+        self._busy = False                   # a state machine may have work: a frame in, a timer, a send
 
     def on_frame(self, msg: can.Message) -> None:
         if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or msg.is_fd:
@@ -56,10 +57,17 @@ class ServerTransport:
             return
         frame = isotp.CanMessage(arbitration_id=msg.arbitration_id, dlc=msg.dlc, data=bytes(msg.data), extended_id=False)
         (self._rx_physical if msg.arbitration_id == self.ids.request else self._rx_functional).append(frame)
+        self._busy = True
 
     def process(self) -> list[tuple[bytes, bool]]:
-        """Run the state machines on the frames handed in; the complete requests: (payload, functional)."""
+        """Run the state machines on the frames handed in; the complete requests: (payload, functional).
+
+        Once both state machines are idle (no frame handed in left unread, nothing being received,
+        so no timer running, and nothing to send), they are not run again until a frame is handed
+        in or a response is queued: most HCU cycles see no UDS frame."""
         out = []
+        if not self._busy:
+            return out
         self.physical.process()
         while (payload := self.physical.recv()) is not None:
             out.append((bytes(payload), False))
@@ -67,12 +75,15 @@ class ServerTransport:
             self.functional.process()
             while (payload := self.functional.recv()) is not None:
                 out.append((bytes(payload), True))
+        self._busy = bool(self._rx_physical or self._rx_functional) or any(
+            t.is_rx_active() or t.transmitting() for t in (self.physical, self.functional) if t is not None)
         return out
 
     def send(self, payload: bytes) -> None:
         """Queue a response; its first frame (or single frame) goes out now."""
         self.physical.send(payload)
         self.physical.process(do_rx=False)
+        self._busy = True
 
     def _tx(self, frame: isotp.CanMessage) -> None:
         self.send_frame(can.Message(arbitration_id=frame.arbitration_id, data=bytes(frame.data), is_extended_id=False,

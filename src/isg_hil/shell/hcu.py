@@ -46,6 +46,8 @@ class HcuNode:
         self.timeout_cycles = timeout_cycles
         self.stop = stop if stop is not None else StopFlag()
         self.status_by_id = {c.frame_id: c for c in contract.status}
+        self.isg_needs = [c.frame_id for c in contract.status if c.sender in ISG_NEEDS]
+        self._peer_bits: list[tuple[int, int]] | None = None      # (frame ID, DID 0104 bit), at first use
         self.diag = diag                     # an isg_hil.diag.DiagnosticServer, or None
         self.cycles = 0
         self.sent = 0
@@ -105,17 +107,19 @@ class HcuNode:
     def degraded_flags(self, valid: dict[int, bool], established: bool, isg_lost: bool) -> int:
         from isg_hil.diag.dids import ISG_INHIBITED, PEER_BITS, WAITING_FOR_PEERS
 
+        if self._peer_bits is None:
+            self._peer_bits = [(fid, 1 << PEER_BITS.index(c.sender)) for fid, c in self.status_by_id.items()
+                               if c.sender in PEER_BITS]
         flags = 0 if established else WAITING_FOR_PEERS
         flags |= ISG_INHIBITED if isg_lost else 0
-        for fid, ok in valid.items():
-            sender = self.status_by_id[fid].sender
-            if not ok and sender in PEER_BITS:
-                flags |= 1 << PEER_BITS.index(sender)
+        for fid, bit in self._peer_bits:
+            if not valid[fid]:
+                flags |= bit
         return flags
 
     def control(self, valid: dict[int, bool]) -> bool:
         """Strategy and command frames; True when the ISG was planned out (a peer it needs is lost)."""
-        isg_lost = any(not valid[fid] for fid, c in self.status_by_id.items() if c.sender in ISG_NEEDS)
+        isg_lost = not all(valid[fid] for fid in self.isg_needs)
         if isg_lost:                      # plan without the ISG: the engine takes the whole demand
             self.status.isg_motor_limit = self.status.isg_generator_limit = 0.0
             self.isg_inhibited_cycles += 1
