@@ -1,3 +1,4 @@
+import os
 from functools import lru_cache
 
 import pytest
@@ -5,6 +6,19 @@ import pytest
 from isg_hil import config, metrics, sim
 from isg_hil.cycles import load_cycle
 from isg_hil.options import RunOptions
+
+
+def pytest_configure(config):
+    """Under pytest-xdist each worker gets its own well-known embedded and socketcand ports (the ones a
+    command meets on without --channel), so that two bus tests side by side never join each other's
+    bus; ports the user set are kept."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if worker.startswith("gw") and worker[2:].isdigit():
+        from isg_hil.bus.embedded import DEFAULT_PORT, DEFAULT_SOCKETCAND_PORT
+
+        n = 100 + int(worker[2:])
+        os.environ.setdefault("ISG_HIL_EMBEDDED_PORT", str(DEFAULT_PORT + n))
+        os.environ.setdefault("ISG_HIL_SOCKETCAND_PORT", str(DEFAULT_SOCKETCAND_PORT + n))
 
 
 @pytest.fixture(autouse=True)

@@ -1,4 +1,4 @@
-"""Nested harness runs for the tests of the harness itself (tests/test_harness.py, tests/test_harness_whole.py).
+"""Nested harness runs for the tests of the harness itself (tests/test_harness*.py).
 
 A nested run is `pytest harness/... --hcu-cmd ...` in a subprocess, judged by its output, its
 JUnit report and the plugin's tally line; a run that did not give the verdict its case needs is

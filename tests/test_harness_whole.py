@@ -4,8 +4,8 @@ lane (`pytest -m soak tests`).
 The first takes about 7 minutes here, more on a loaded host (a warm-up in which the bench's driver
 learns the HCU, then all of harness/ at 3x, then what the bench could not judge again at lower
 scales), the second about 6, so neither is in the README's test command; the bus lane's
-`tests/test_harness.py` drives the same plain HCU through the same endpoint on a selection, and the
-README's command runs the whole harness against our rule-based HCU.
+`tests/test_harness_bench.py` drives the same plain HCU through the same endpoint on a selection,
+and the README's command runs the whole harness against our rule-based HCU.
 """
 
 import sys

@@ -1,4 +1,4 @@
-"""What a process started by tests/hcus/isolated.py can import (tests/test_harness.py)."""
+"""What a process started by tests/hcus/isolated.py can import (tests/test_harness_bench.py)."""
 
 import can  # noqa: F401
 import cantools  # noqa: F401
