@@ -291,6 +291,71 @@ def bench_codec(repeats: int) -> dict:
     }
 
 
+def bench_hcu_cycle(cycles: int) -> dict:
+    """Our HCU process's cycle (`HcuNode.step` with its DTC monitors and UDS server) in this process,
+    each cycle's status frames handed in by a stub bus that returns them and swallows the four
+    commands: CPU per cycle, with the CPU caches warm (the bus run's figures pay a cold start at every
+    wake). Baseline: the strategy's own step inside it (`sim.Hcu.step`, the compiled `hcu_step`)."""
+    import collections
+
+    import can
+
+    from isg_hil import config, sim
+    from isg_hil.bus.codec import BusContract
+    from isg_hil.diag.ecu import DiagnosticServer
+    from isg_hil.options import RunOptions
+    from isg_hil.shell.hcu import HcuNode
+
+    class StubBus(can.BusABC):
+        def __init__(self):
+            self.frames: collections.deque = collections.deque()
+            self.channel_info = "stub"
+            super().__init__(channel="stub")
+
+        def _recv_internal(self, timeout):
+            return (self.frames.popleft() if self.frames else None), True
+
+        def send(self, msg, timeout=None):
+            pass
+
+    cal, contract, opts = config.load_calibration(), BusContract(), RunOptions(variant="torquesplit")
+    bus = StubBus()
+    node = HcuNode(bus, contract, sim.Hcu(cal, opts), opts.cycle_s)
+    node.diag = DiagnosticServer(contract, config.load_table(None, "hcu", "diagnostics", config.HcuDiagnostics),
+                                 None, node.send_diagnostic, cal.hcu.strategy)
+    status = contract.status_defaults()
+    every = {c.frame_id: round(c.cycle_s / opts.cycle_s) for c in contract.status}
+    frames = [[can.Message(arbitration_id=c.frame_id, data=c.encode(status, n // every[c.frame_id]), is_extended_id=False)
+               for c in contract.status if n % every[c.frame_id] == 0] for n in range(cycles)]
+    warm = cycles // 10
+    for n in range(warm):
+        bus.frames.extend(frames[n])
+        node.step()
+    step = node.strategy.step
+    strategy_s = 0.0
+
+    def timed_step(s):
+        nonlocal strategy_s
+        started = time.process_time()
+        try:
+            return step(s)
+        finally:
+            strategy_s += time.process_time() - started
+
+    started = time.process_time()
+    for n in range(warm, cycles):
+        bus.frames.extend(frames[n])
+        node.step()
+    cycle_s = time.process_time() - started
+    node.strategy.step = timed_step
+    for n in range(warm, cycles):
+        bus.frames.extend(frames[n])
+        node.step()
+    bus.shutdown()
+    measured = cycles - warm
+    return {"hcu_cycle_us": 1e6 * cycle_s / measured, "hcu_strategy_step_us": 1e6 * strategy_s / measured}
+
+
 def bench_bench(seconds_1x: float, seconds_10x: float) -> dict:
     """`isg-hil run` at 1x, at 10x, at 1x with a 100 us spin before each deadline, and at 1x with the
     status frames sent at ten phases of the cycle (0, 1, ..., 9 ms: the baseline, one wake per plant
@@ -505,6 +570,7 @@ def run_all(quick: bool, only: str | None = None) -> dict:
     wanted = set(GROUPS) if only is None else {only}
     if "codec" in wanted:
         figures.update(bench_codec(200 if quick else 2000))
+        figures.update(bench_hcu_cycle(3000 if quick else 30000))
     if "bus" in wanted:
         figures.update(bench_bus(20_000 if quick else 100_000))
     if "socketcand" in wanted:
@@ -520,7 +586,7 @@ def run_all(quick: bool, only: str | None = None) -> dict:
     if "sweep" in wanted:
         figures.update(bench_sweep(1000, 195.0 if quick else None))
     if "bench" in wanted:
-        figures.update(bench_bench(10.0 if quick else 120.0, 30.0 if quick else 400.0))
+        figures.update(bench_bench(30.0 if quick else 120.0, 30.0 if quick else 400.0))
     if "diag" in wanted:
         figures.update(bench_diag(15.0 if quick else 60.0))
     if "fmu" in wanted:
@@ -543,6 +609,7 @@ ROWS = [
     ("HCU frame latency on the bus p99", "bus_latency_us_p99", None, "us"),
     ("encode per frame", "codec_encode_us", "codec_baseline_strict_encode_us", "us"),
     ("decode per frame", "codec_decode_us", "codec_baseline_decode_us", "us"),
+    ("HCU cycle in process (frames in, DTC monitors, 4 frames out)", "hcu_cycle_us", "hcu_strategy_step_us", "us"),
     ("bench at 1x: plant CPU s per simulated s", "bench_1x_cpu_plant", "bench_1x_cpu_model", ""),
     ("bench at 1x: HCU CPU s per simulated s", "bench_1x_cpu_hcu", "bench_1x_cpu_model", ""),
     ("bench at 1x: relay CPU s per simulated s", "bench_1x_cpu_relay", "bench_1x_cpu_model", ""),
