@@ -27,17 +27,41 @@ from isg_hil.config import HcuDiagnostics
 from isg_hil.diag.dtc import PEER_CODES, FaultMemory
 
 
-class _Peer:
-    """One sender's status messages and what its e2e and range monitors remember of each."""
+class _ErrorCounts:
+    """One e2e or range monitor of a peer, and what it remembers of each of the peer's messages."""
 
-    __slots__ = ("node", "frame_ids", "lost", "e2e", "range", "seen_e2e", "seen_range", "bad_e2e", "bad_range")
+    __slots__ = ("monitor", "seen", "bad")
+
+    def __init__(self, monitor: str, messages: int):
+        self.monitor = monitor
+        self.seen = [0] * messages          # error totals at the last cycle
+        self.bad = [False] * messages       # per message: its last event was an error
+
+    def result(self, totals: list[int], fresh: list[bool]) -> bool | None:
+        """Failed (True) in a cycle with a new error of any message; passed (False) with a fresh
+        frame once no message's last event is an error; else None (the test did not complete)."""
+        failed = False
+        for i, total in enumerate(totals):
+            if total > self.seen[i]:
+                failed = self.bad[i] = True
+            elif fresh[i]:
+                self.bad[i] = False
+            self.seen[i] = total
+        if failed:
+            return True
+        return False if True in fresh and True not in self.bad else None
+
+
+class _Peer:
+    """One sender's status messages and its three monitors."""
+
+    __slots__ = ("frame_ids", "lost", "e2e", "range")
 
     def __init__(self, node: str, frame_ids: list[int]):
-        self.node, self.frame_ids = node, frame_ids
-        self.lost, self.e2e, self.range = f"lost:{node}", f"e2e:{node}", f"range:{node}"
-        n = len(frame_ids)
-        self.seen_e2e, self.seen_range = [0] * n, [0] * n      # error totals at the last cycle
-        self.bad_e2e, self.bad_range = [False] * n, [False] * n  # per message: its last event was an error
+        self.frame_ids = frame_ids
+        self.lost = f"lost:{node}"
+        self.e2e = _ErrorCounts(f"e2e:{node}", len(frame_ids))
+        self.range = _ErrorCounts(f"range:{node}", len(frame_ids))
 
 
 class Monitors:
@@ -65,33 +89,11 @@ class Monitors:
         for peer, sups, peer_silent in zip(self.peers, self._by_peer, silent):
             if established and awake - (not peer_silent) > 0:
                 report(peer.lost, peer_silent)
-            any_fresh = e2e_failed = range_failed = False
-            seen_e2e, bad_e2e, seen_range, bad_range = peer.seen_e2e, peer.bad_e2e, peer.seen_range, peer.bad_range
-            for i, s in enumerate(sups):
-                fresh = s.silent_s == 0.0 and s.ever_valid                 # a valid frame used this cycle
-                any_fresh = any_fresh or fresh
-                total = s.e2e_errors
-                if total > seen_e2e[i]:
-                    e2e_failed = bad_e2e[i] = True
-                elif fresh:
-                    bad_e2e[i] = False
-                seen_e2e[i] = total
-                total = s.range_errors
-                if total > seen_range[i]:
-                    range_failed = bad_range[i] = True
-                elif fresh:
-                    bad_range[i] = False
-                seen_range[i] = total
-            # failed with a new error of any of the peer's messages; passed with a fresh frame
-            # once no message's last event is an error
-            if e2e_failed:
-                report(peer.e2e, True)
-            elif any_fresh and True not in bad_e2e:
-                report(peer.e2e, False)
-            if range_failed:
-                report(peer.range, True)
-            elif any_fresh and True not in bad_range:
-                report(peer.range, False)
+            fresh = [s.silent_s == 0.0 and s.ever_valid for s in sups]      # a valid frame used this cycle
+            for counts, totals in ((peer.e2e, [s.e2e_errors for s in sups]), (peer.range, [s.range_errors for s in sups])):
+                failed = counts.result(totals, fresh)
+                if failed is not None:
+                    report(counts.monitor, failed)
         if any(s.silent_s == 0.0 and s.ever_valid for s in self._bms):
             report("soc:low", status.soc <= self.soc_low)
             report("soc:high", status.soc >= self.soc_high)
