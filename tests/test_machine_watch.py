@@ -125,6 +125,16 @@ def test_a_relay_that_waited_for_a_cpu_is_a_bench_overrun():
     assert line.startswith("inconclusive: the bench overran by 6.5 ms at t = 2.00 s") and "relay" in line
 
 
+def test_a_machine_freeze_as_long_as_the_limit_is_a_bench_overrun():
+    """A CPU lost to every task stops the HCU under test with the bench, and no run-queue wait shows it."""
+    from isg_hil.testing.plugin import bench_overrun
+
+    clean = [("s", {"bus": {"bench_stalls": []}})]
+    assert bench_overrun(clean, 3.0, 2.0, 0.01, machine_freezes=[("s", [[5.0, 5.01, 6.0]])]) is None   # < 6.7 ms
+    line = bench_overrun(clean, 3.0, 2.0, 0.01, machine_freezes=[("s", [[5.0, 5.03, 9.5]])])
+    assert line.startswith("inconclusive: the bench overran by 9.5 ms at t = 5.00 s") and "lost to every task" in line
+
+
 def test_a_run_whose_plant_did_not_keep_the_time_scale_says_so():
     from isg_hil.realtime.loop import kept_time
     from isg_hil.rundir import _bus_rows
@@ -156,10 +166,12 @@ def test_a_probe_that_could_not_run_for_50_ms_reports_a_freeze_of_that_length(tm
         time.sleep(0.05)
         os.kill(victim.pid, signal.SIGCONT)
         time.sleep(0.3)
+        so_far = [e for e in probes.seen() if e[2] >= 40.0]
     finally:
         seen = probes.stop()
     long = [e for e in seen if e[2] >= 40.0]
     assert len(long) == 1 and long[0][2] < 200.0, seen
+    assert so_far == long                          # seen while the probes ran, as the harness reads them
     assert long[0][1] - long[0][0] == pytest.approx(long[0][2] / 1e3, abs=1e-3)
     assert not list(tmp_path.glob("freeze-*.json"))                 # read and removed
 

@@ -15,8 +15,10 @@ would measure run-queue waits, not freezes).
 
     python -m isg_hil.realtime.freeze --cpu N --out FILE [--min-ms M]   # until SIGTERM
 
-writes [[wall_from, wall_to, ms], ...] to FILE, or null if the probe gave up because it cost its
-CPU more than MAX_CPU_SHARE (a slow guest, e.g. the vcan VM: it stops rather than starve the bench).
+appends each freeze to FILE as it ends, one JSON line [wall_from, wall_to, ms] (so that a reader
+sees the freezes so far while it runs: the harness judges each test on those of its own time), and
+a line null if the probe gave up because it cost its CPU more than MAX_CPU_SHARE (a slow guest,
+e.g. the vcan VM: it stops rather than starve the bench).
 """
 
 from __future__ import annotations
@@ -48,10 +50,11 @@ def permitted() -> bool:
     return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= PRIORITY
 
 
-def probe(cpu: int, min_ms: float, stop) -> list[list[float]] | None:
+def probe(cpu: int, min_ms: float, stop, seen=lambda episode: None) -> list[list[float]] | None:
     """Wake every PERIOD_S on `cpu` until `stop()`; the wakes `min_ms` or more late, as
-    [wall when due, wall at the wake, ms late]. None if the probe cost more than MAX_CPU_SHARE of
-    its CPU over a second (then it stopped at once: at SCHED_FIFO 99 it would take the CPU)."""
+    [wall when due, wall at the wake, ms late], each also handed to `seen` when it is measured. None
+    if the probe cost more than MAX_CPU_SHARE of its CPU over a second (then it stopped at once: at
+    SCHED_FIFO 99 it would take the CPU)."""
     episodes = []
     due = time.monotonic() + PERIOD_S
     window_wall, window_cpu = time.monotonic(), time.thread_time()
@@ -67,6 +70,7 @@ def probe(cpu: int, min_ms: float, stop) -> list[list[float]] | None:
         late = now - due
         if late * 1e3 >= min_ms:
             episodes.append([round(wall - late, 6), round(wall, 6), round(late * 1e3, 3)])
+            seen(episodes[-1])
         due = max(due + PERIOD_S, now + 0.5 * PERIOD_S)      # a freeze is measured once, not caught up
     return episodes
 
@@ -82,19 +86,20 @@ def main(argv: list[str] | None = None) -> int:
     done = []
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
         signal.signal(sig, lambda *_: done.append(True))
-    print(READY, flush=True)
-    episodes = probe(args.cpu, args.min_ms, lambda: bool(done))
-    while episodes is None and not done:          # gave up: wait to be stopped, costing nothing
-        signal.pause()
-    tmp = args.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(episodes))
-    os.replace(tmp, args.out)
+    with args.out.open("w", buffering=1) as out:       # line-buffered: each freeze is in the file once seen
+        print(READY, flush=True)
+        episodes = probe(args.cpu, args.min_ms, lambda: bool(done), lambda e: out.write(json.dumps(e) + "\n"))
+        if episodes is None:
+            out.write("null\n")
+        while episodes is None and not done:          # gave up: wait to be stopped, costing nothing
+            signal.pause()
     return 0
 
 
 class FreezeProbes:
-    """One probe per CPU this process may use, each a process of its own; `stop()` gives every
-    freeze seen, [wall_from, wall_to, ms], in time order ([] where probes are not permitted)."""
+    """One probe per CPU this process may use, each a process of its own; `seen()` gives every
+    freeze so far, [wall_from, wall_to, ms], in time order ([] where probes are not permitted),
+    `stop()` the same at the end."""
 
     def __init__(self, out_dir: Path, min_ms: float):
         self.files, self.processes = [], []
@@ -112,22 +117,36 @@ class FreezeProbes:
         for process in self.processes:
             process.stdout.readline()                  # READY: it is pinned and at its priority
 
-    def stop(self) -> list[list[float]]:
-        """What the probes saw; `running` is False afterwards if one of them gave up (too costly)."""
+    def seen(self) -> list[list[float]]:
+        """The freezes the probes have measured so far; `running` is False from when one of them gave
+        up (too costly), and then nothing is reported: one CPU's freezes alone would be half the truth."""
         seen = []
-        for process, out in zip(self.processes, self.files):
-            end(process)
+        for out in self.files:
             try:
-                found = json.loads(out.read_text())
-                out.unlink()
-            except (OSError, ValueError):
+                lines = out.read_text().splitlines()
+            except OSError:
                 continue
-            if found is None:
-                self.running = False
-            else:
-                seen += found
-        self.processes = []
+            for line in lines:
+                try:
+                    episode = json.loads(line)
+                except ValueError:                     # a line being written
+                    continue
+                if episode is None:
+                    self.running = False
+                else:
+                    seen.append(episode)
         return sorted(seen) if self.running else []
+
+    def stop(self) -> list[list[float]]:
+        """Stop the probes; what they saw (`seen`)."""
+        for process in self.processes:
+            end(process)
+        self.processes = []
+        seen = self.seen()
+        for out in self.files:
+            out.unlink(missing_ok=True)
+        self.files = []
+        return seen
 
 
 if __name__ == "__main__":

@@ -34,7 +34,10 @@ Verdicts, as test languages have them (TTCN-3: pass, fail, inconc, error):
   times; a failure stands only from a clean attempt. A pass stands even if the bench stalled (a
   stall of the bench delays or drops its frames, which can only make the HCU look worse); the
   JUnit property `bench_overrun_passed` says so. The table and the JUnit properties give the
-  number of attempts. A test that could not observe the HCU in time (`run.too_slow`: a UDS answer
+  number of attempts. A CPU of the machine lost to every task for as long (the host took it: a
+  probe per CPU at the highest real-time priority measures it, `isg_hil.realtime.freeze`, where
+  the session may use SCHED_FIFO 99) counts as a bench overrun too: it stops the HCU under test
+  and the bench alike, and neither run-queue wait shows it. A test that could not observe the HCU in time (`run.too_slow`: a UDS answer
   too late to decide a debounce window) counts as an overrun too. With `--fallback-time-scale K`
   a test that no attempt judged gets as many attempts again at K (a slower bench keeps time on a
   loaded host); the table's tries and the JUnit property `fallback_time_scale` say so.
@@ -168,6 +171,7 @@ class HilSession:
     knowledge_said: str = "ours"         # the same, as the report says it
     stack: ExitStack = field(default_factory=ExitStack)
     relay_watch: object = None           # the embedded bus relay's run-queue wait (realtime.schedstat)
+    freezes: object = None               # the machine's freezes (realtime.freeze.FreezeProbes)
 
     def option(self, name):
         return self.config.getoption(name)
@@ -245,8 +249,23 @@ def hil(pytestconfig):
         counted = _wait_counted_ms(pytestconfig, opt("time_scale"), "max_stall_hcu_cycles", contract.hcu_cycle_s)
         session.relay_watch = RunQueueWatch(handle.relay_pid, min_wait_ms=counted).start()
         stack.callback(session.relay_watch.stop)
+    session.freezes = _freeze_probes(pytestconfig, stack, contract.hcu_cycle_s)
     yield session
     stack.close()
+
+
+def _freeze_probes(config, stack: ExitStack, hcu_cycle_s: float):
+    """The machine's freeze probes for the session (per xdist worker), counting a freeze from the
+    bench limit at the session's time scale (a fallback round's is longer: it is judged there)."""
+    from isg_hil.realtime.freeze import FreezeProbes
+
+    out = Path(config.getoption("harness_out")) / f"freeze-probes-{os.getpid()}"
+    out.mkdir(parents=True, exist_ok=True)
+    limit_ms = _bench_limits(config)["max_stall_hcu_cycles"] * hcu_cycle_s / config.getoption("time_scale") * 1e3
+    probes = FreezeProbes(out, limit_ms)
+    stack.callback(shutil.rmtree, out, ignore_errors=True)
+    stack.callback(probes.stop)
+    return probes
 
 
 # --- one bench per test -----------------------------------------------------------------------
@@ -343,18 +362,20 @@ class BenchRun:
 
     def hcu_waits(self) -> list[tuple[float, float, float]]:
         """The HCU's run-queue waits during the scenario: (t_from, t_to) in simulated s, wait in ms."""
-        return self._during(self.watch)
+        return self._during(self.watch.episodes if self.watch is not None else [])
 
     def relay_waits(self, relay_watch) -> list[tuple[float, float, float]]:
         """The same for the embedded bus relay (shared by the session's scenarios)."""
-        return self._during(relay_watch)
+        return self._during(relay_watch.episodes if relay_watch is not None else [])
 
-    def _during(self, watch) -> list[list[float]]:
+    def machine_freezes(self, probes) -> list[list[float]]:
+        """The machine's freezes during the scenario (`realtime.freeze`), as the waits above."""
+        return self._during(probes.seen() if probes is not None else [])
+
+    def _during(self, episodes) -> list[list[float]]:
         from isg_hil.realtime.schedstat import in_simulated_time
 
-        if watch is None:
-            return []
-        return in_simulated_time(watch.episodes, self.process.started_wall, self.process.time_scale,
+        return in_simulated_time(episodes, self.process.started_wall, self.process.time_scale,
                                  self.process.params.scenario.duration_s)
 
 
@@ -565,20 +586,24 @@ def _wait_counted_ms(config, time_scale: float, key: str, hcu_cycle_s: float) ->
     return counted_wait_ms(_bench_limits(config)[key] * hcu_cycle_s / time_scale * 1e3)
 
 
-def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float, relay_waits=()):
+def bench_overrun(summaries, time_scale: float, max_stall_hcu_cycles: float, hcu_cycle_s: float, relay_waits=(),
+                  machine_freezes=()):
     """The worst bench stall of these runs at or beyond the limit, as one line, or None: a plant step
-    that late (`bus.bench_stalls` of each summary) or the relay waiting that long for a CPU
-    (`relay_waits`: (scenario, [(t_from, t_to, ms), ...]) per run)."""
+    that late (`bus.bench_stalls` of each summary), the relay waiting that long for a CPU
+    (`relay_waits`: (scenario, [(t_from, t_to, ms), ...]) per run) or a CPU of the machine lost to
+    every task that long (`machine_freezes`, the same form)."""
     limit_ms = max_stall_hcu_cycles * hcu_cycle_s / time_scale * 1e3
     worst = None
     for scenario, summary in summaries:
         for t_from, t_to, late_ms in (summary or {}).get("bus", {}).get("bench_stalls", []):
             if late_ms >= limit_ms and (worst is None or late_ms > worst[0]):
                 worst = (late_ms, t_from, scenario, "")
-    for scenario, episodes in relay_waits:
-        for t_from, t_to, wait_ms in episodes:
-            if wait_ms >= limit_ms and (worst is None or wait_ms > worst[0]):
-                worst = (wait_ms, t_from, scenario, " (the bus relay waited for a CPU)")
+    for why, waits in ((" (the bus relay waited for a CPU)", relay_waits),
+                       (" (a CPU of the machine was lost to every task: the host took it)", machine_freezes)):
+        for scenario, episodes in waits:
+            for t_from, t_to, wait_ms in episodes:
+                if wait_ms >= limit_ms and (worst is None or wait_ms > worst[0]):
+                    worst = (wait_ms, t_from, scenario, why)
     if worst is None:
         return None
     return (f"{BENCH_OVERRAN} by {worst[0]:.1f} ms at t = {worst[1]:.2f} s of scenario {worst[2]}{worst[3]} "
@@ -673,7 +698,8 @@ def pytest_runtest_makereport(item, call):
     relay = harness.hil.relay_watch
     cycle_s = harness.hil.hcu_cycle_s
     overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"],
-                             cycle_s, relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs])
+                             cycle_s, relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs],
+                             machine_freezes=[(r.scenario, r.machine_freezes(harness.hil.freezes)) for r in harness.runs])
                or hcu_starved([(r.scenario, r.hcu_waits()) for r in harness.runs], scale,
                               limits["max_hcu_wait_hcu_cycles"], cycle_s)
                or next((r.slow for r in harness.runs if r.slow), None))
