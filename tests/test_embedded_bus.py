@@ -106,7 +106,7 @@ def test_a_client_leaving_does_not_disturb_the_others(embedded):
 
 
 def test_classic_can_only():
-    from isg_hil.bus.relay import RelayBus
+    from isg_hil.bus.relay_client import RelayBus
 
     with start_embedded_bus(0) as server:
         bus = RelayBus(server.config["channel"])

@@ -15,8 +15,10 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from isg_hil.errors import UserError
 
-class ConfigError(ValueError):
+
+class ConfigError(ValueError, UserError):
     """A calibration file is missing or wrong; the message is one line for the user."""
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 TIME_TOLERANCE_S = 1.0          # every cycle's regulation: +-1 s (the speed tolerance is the cycle's)
 PEDAL_PRESSED = 0.005           # a pedal counts as pressed above 0.5 % travel (the drivers use it too)
@@ -12,6 +11,8 @@ PEDAL_PRESSED = 0.005           # a pedal counts as pressed above 0.5 % travel (
 def tolerance_band(v_target_kmh: np.ndarray, sample_s: float, speed_kmh: float) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of the regulation's band: min/max target over [t-1 s, t+1 s], widened by the
     cycle's speed tolerance (`DriveCycle.tolerance_kmh`: 2 km/h for R83 and GTR 15, 2 mph for the EPA)."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d      # here: the bus processes never call it
+
     width = 2 * int(round(TIME_TOLERANCE_S / sample_s)) + 1
     low = minimum_filter1d(v_target_kmh, width, mode="nearest") - speed_kmh
     high = maximum_filter1d(v_target_kmh, width, mode="nearest") + speed_kmh

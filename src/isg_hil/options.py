@@ -7,8 +7,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+from isg_hil.errors import UserError
 
-class SimulationError(ValueError):
+
+class SimulationError(ValueError, UserError):
     """Options that cannot run (one-line message)."""
 
 

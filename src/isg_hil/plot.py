@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from isg_hil.errors import UserError
 from isg_hil.metrics import tolerance_band
 
 
-class PlotError(ValueError):
+class PlotError(ValueError, UserError):
     """The run directory cannot be plotted (one-line message)."""
 
 

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from isg_hil.errors import UserError
+
 if TYPE_CHECKING:
     from isg_hil import config
 
@@ -35,7 +37,7 @@ ROW_FIGURES = ("distance_km", "fuel_l_per_100km", "soc_end", "regen_kJ", "speed_
                "outside_tolerance_s", "realtime_factor")
 
 
-class SweepError(ValueError):
+class SweepError(ValueError, UserError):
     """A grid or a sweep file that is wrong (one-line message)."""
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 import cantools
 
 from isg_hil.bus.e2e import Profile2Crc
+from isg_hil.errors import UserError
 from isg_hil.signals import HcuCommands, VehicleStatus
 from isg_hil.units import KMH, RPM
 
@@ -52,7 +53,7 @@ COUNTER_MODULO = 16
 FIELD_KINDS = {"bool": bool, "int": int, "float": float}
 
 
-class ContractError(ValueError):
+class ContractError(ValueError, UserError):
     """The DBC does not load or does not fit the bus contract (one-line message)."""
 
 

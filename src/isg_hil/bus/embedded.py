@@ -28,6 +28,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+from isg_hil.errors import UserError
 from isg_hil.processes import end
 
 LOOPBACK = "127.0.0.1"
@@ -35,9 +36,10 @@ DEFAULT_PORT = 54701
 DEFAULT_SOCKETCAND_PORT = 29536      # socketcand's own default port, 29536
 READY_PREFIX = "embedded bus ready: "
 SOCKETCAND_MARK = " socketcand "
+HCU_VIA = ("embedded", "socketcand")    # the python-can interfaces by which a child HCU joins the embedded bus
 
 
-class EmbeddedBusError(RuntimeError):
+class EmbeddedBusError(RuntimeError, UserError):
     """The embedded bus server did not start (one-line message)."""
 
 

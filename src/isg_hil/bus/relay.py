@@ -8,9 +8,11 @@ default). TCP makes it lossless and ordered; since records have a fixed size the
 whole chunks without parsing them, so its cost is per socket read, not per frame.
 
 The record is `isg_hil.bus.wire.RECORD` (24 bytes). Classic CAN only (no CAN FD). The python-can
-interface is registered as ``embedded``:
+interface that joins it is `isg_hil.bus.relay_client.RelayBus`, registered as ``embedded``:
 
     can.Bus(interface="embedded", channel="127.0.0.1:54701")
+
+The server does not import python-can, so that the relay process does not pay for loading it.
 
 A client whose receive buffer in the server grows past `MAX_BACKLOG` bytes (a process that
 stopped reading) is disconnected, with a line on the server's stderr, rather than stalling the bus.
@@ -18,16 +20,14 @@ stopped reading) is disconnected, with a line on the server's stderr, rather tha
 
 from __future__ import annotations
 
-import select
 import selectors
 import socket
 import sys
 import time
 
-import can
-
 from isg_hil.bus import socketcand
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, RECORD, RECORD_SIZE
+from isg_hil.bus.wire import RECORD_SIZE
+
 LOOPBACK = "127.0.0.1"
 MAX_BACKLOG = 64 * 1024 * 1024
 READ_CHUNK = 256 * 1024
@@ -43,118 +43,6 @@ def parse_channel(channel: str) -> tuple[str, int]:
     if host not in (LOOPBACK, "localhost"):
         raise ValueError(f"the embedded bus is loopback-only: channel host must be 127.0.0.1, got {host!r}")
     return LOOPBACK, int(port)
-
-
-class RelayBus(can.BusABC):
-    """python-can interface ``embedded``: one client of the relay."""
-
-    def __init__(self, channel: str = f"{LOOPBACK}:54701", connect_timeout: float = 5.0, **kwargs):
-        host, port = parse_channel(channel)
-        try:
-            self.sock = socket.create_connection((host, port), timeout=connect_timeout)
-        except OSError as exc:
-            raise can.CanInitializationError(f"no embedded bus at {host}:{port}: {exc.strerror or exc}") from None
-        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.sock.setblocking(False)
-        self.buffer = bytearray()
-        self.offset = 0
-        self.channel_info = f"embedded bus {host}:{port}"
-        self.closed = False
-        self.wanted = None                    # [(can_id, mask, extended or None)] of the filters, or all
-        super().__init__(channel=channel, **kwargs)
-
-    def fileno(self) -> int:
-        return self.sock.fileno()
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._write(_record(msg), timeout)
-
-    def send_batch(self, msgs, timeout: float | None = None) -> None:
-        """Send these frames in this order in one write: what one `send` each would put on the bus,
-        for one read of the relay and one wake of each receiver instead of one per frame."""
-        self._write(b"".join(_record(msg) for msg in msgs), timeout)
-
-    def _write(self, record: bytes, timeout: float | None) -> None:
-        view = memoryview(record)
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while view:
-            try:
-                sent = self.sock.send(view)
-                view = view[sent:]
-            except BlockingIOError:
-                left = None if deadline is None else deadline - time.monotonic()
-                if left is not None and left <= 0:
-                    raise can.CanOperationError("embedded bus: send timed out") from None
-                select.select([], [self.sock], [], left)
-            except OSError as exc:
-                raise can.CanOperationError(f"embedded bus: {exc.strerror or exc}") from None
-
-    def _fill(self, timeout: float | None) -> bool:
-        """Read what the socket has (waiting up to `timeout`); False if nothing came."""
-        while True:
-            try:
-                chunk = self.sock.recv(READ_CHUNK)
-            except BlockingIOError:
-                if timeout == 0.0:
-                    return False
-                readable, _, _ = select.select([self.sock], [], [], timeout)
-                if not readable:
-                    return False
-                timeout = 0.0
-                continue
-            except OSError as exc:
-                raise can.CanOperationError(f"embedded bus: {exc.strerror or exc}") from None
-            if not chunk:
-                raise can.CanOperationError("embedded bus: the server closed the connection")
-            if self.offset:
-                del self.buffer[:self.offset]
-                self.offset = 0
-            self.buffer += chunk
-            return True
-
-    def _apply_filters(self, filters) -> None:
-        """python-can's filters, applied here to each record before a Message is made of it (a
-        tester that wants one ID of a busy bus then pays per frame a struct unpack, not a Message)."""
-        self.wanted = None if not filters else [(f["can_id"] & f["can_mask"], f["can_mask"], f.get("extended"))
-                                                for f in filters]
-
-    def _wanted(self, frame_id: int, flags: int) -> bool:
-        extended = bool(flags & FLAG_EXTENDED)
-        return any(frame_id & mask == can_id and (ext is None or ext == extended) for can_id, mask, ext in self.wanted)
-
-    def _recv_internal(self, timeout: float | None):
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            while len(self.buffer) - self.offset < RECORD_SIZE:
-                left = None if deadline is None else max(0.0, deadline - time.monotonic())
-                if not self._fill(left) and left is not None and time.monotonic() >= deadline:
-                    return None, True
-            stamp, frame_id, flags, dlc, data = RECORD.unpack_from(self.buffer, self.offset)
-            self.offset += RECORD_SIZE
-            if self.wanted is None or self._wanted(frame_id, flags):
-                break
-        msg = can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
-                          is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
-                          dlc=dlc, data=data[:dlc] if not flags & FLAG_REMOTE else None,
-                          check=False)
-        return msg, True
-
-    def shutdown(self) -> None:
-        if not self.closed:
-            self.closed = True
-            try:
-                self.sock.close()
-            except OSError:
-                pass
-        super().shutdown()
-
-
-def _record(msg: can.Message) -> bytes:
-    if msg.is_fd or len(msg.data) > 8:
-        raise can.CanOperationError("the embedded bus carries classic CAN frames (at most 8 bytes)")
-    flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
-             | (FLAG_ERROR if msg.is_error_frame else 0))
-    return RECORD.pack(time.time(), msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
 
 
 class RelayServer:

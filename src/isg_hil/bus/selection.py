@@ -8,7 +8,7 @@ Order, as python-can users expect:
 3. `socketcan` on `vcan0` when that network interface exists;
 4. otherwise the embedded bus (`isg_hil.bus.embedded`), which the caller starts.
 
-`embedded` is also a python-can interface (`isg_hil.bus.relay`): with a channel
+`embedded` is also a python-can interface (`isg_hil.bus.relay_client`): with a channel
 (`127.0.0.1:PORT`) it joins that embedded bus; without one it means "the embedded bus" and the
 caller starts it (`isg-hil run`, `plant`) or joins it on its well-known port (`isg-hil hcu`).
 
@@ -22,12 +22,14 @@ from pathlib import Path
 
 import can
 
+from isg_hil.errors import UserError
+
 EMBEDDED = "embedded"
 SYSFS_NET = Path("/sys/class/net")
 ARPHRD_CAN = 280        # /sys/class/net/<if>/type of a CAN interface
 
 
-class BusSelectionError(ValueError):
+class BusSelectionError(ValueError, UserError):
     """The requested bus cannot be used (one-line message)."""
 
 

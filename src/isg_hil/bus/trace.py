@@ -23,9 +23,10 @@ import can
 import numpy as np
 
 from isg_hil.bus.codec import BusContract
+from isg_hil.errors import UserError
 
 
-class TraceError(ValueError):
+class TraceError(ValueError, UserError):
     """A trace that cannot be written or read (one-line message)."""
 
 

@@ -6,7 +6,9 @@ Offline: `simulate`, `plot`, `sweep`, `study`, `optimal`, `fmu`, `compile`, `ben
 in `options.py`; the plant side of a bus run (`plant`, `run`) is in `bench.py`.
 
 User mistakes (bad options, bad calibration, a missing run directory) end with one line on
-stderr and exit status 2, never a traceback.
+stderr and exit status 2, never a traceback (`isg_hil.errors.UserError`, the base of each module's
+error class). A verb imports what it needs when it runs, so that a process (the HCU, a plant) pays
+only for its own imports.
 """
 
 from __future__ import annotations
@@ -14,28 +16,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from isg_hil import config
-from isg_hil.bus.codec import ContractError
-from isg_hil.bus.embedded import EmbeddedBusError
-from isg_hil.bus.selection import BusSelectionError
-from isg_hil.bus.trace import TraceError
 from isg_hil.cli import (benchmark, compile, diag, fmu, hcu, optimal, plant, plot, replay, run, simulate, study,
                              sweep, trace)
-from isg_hil.cli.common import UserError
-from isg_hil.cycles import CycleError
-from isg_hil.fmu.export import FmuError
-from isg_hil.options import SimulationError
-from isg_hil.plot import PlotError
-from isg_hil.shell.common import ShellError
-from isg_hil.shell.faults import FaultError
-from isg_hil.studies.lookahead import StudyError
-from isg_hil.studies.optimal import OptimalError
-from isg_hil.sweeps import SweepError
+from isg_hil.errors import UserError
 
 VERBS = (simulate, plot, sweep, study, optimal, fmu, compile, benchmark, plant, run, hcu, diag, trace, replay)
-USER_ERRORS = (UserError, config.ConfigError, CycleError, SimulationError, PlotError, ContractError,
-               BusSelectionError, ShellError, TraceError, EmbeddedBusError, SweepError, StudyError, OptimalError,
-               FaultError, FmuError)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except USER_ERRORS as exc:
+    except UserError as exc:                # every module's own error class derives from it
         print(f"isg-hil: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

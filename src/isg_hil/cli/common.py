@@ -7,10 +7,6 @@ import sys
 from pathlib import Path
 
 
-class UserError(Exception):
-    """A mistake in the command line."""
-
-
 def warn(text: str) -> None:
     print(f"isg-hil: warning: {text}", file=sys.stderr, flush=True)
 

@@ -15,10 +15,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from isg_hil.bus.codec import BusContract
 from isg_hil.diag import dids
 from isg_hil.diag.dtc import CONFIRMED, PENDING, TEST_FAILED, dtc_table, format_dtc, parse_dtc, status_words
-from isg_hil.shell.common import ShellError
 
 
 def add_subparser(subparsers) -> None:
@@ -57,7 +55,9 @@ def _byte(text: str) -> int:
 def diag(args) -> int:
     import udsoncan
 
+    from isg_hil.bus.codec import BusContract
     from isg_hil.diag.tester import UdsTester
+    from isg_hil.shell.common import ShellError
     from isg_hil.shell.run import join_bus
 
     contract = BusContract(args.dbc)
@@ -144,7 +144,7 @@ def _state(status: int) -> str:
     return "stored"
 
 
-def _texts(contract: BusContract) -> dict[int, str]:
+def _texts(contract) -> dict[int, str]:
     senders = list(dict.fromkeys(c.sender for c in contract.status))
     return {x.number: x.text for x in dtc_table(senders)}
 

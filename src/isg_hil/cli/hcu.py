@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 from isg_hil.cli import options
-from isg_hil.shell.common import ShellError
 
 
 def add_subparser(subparsers) -> None:
@@ -35,6 +34,8 @@ def hcu_time_scale(given: float | None) -> float:
     except ValueError:
         value = -1.0
     if not value > 0:
+        from isg_hil.shell.common import ShellError
+
         raise ShellError(f"ISG_HIL_TIME_SCALE={text!r}: must be a number > 0")
     return value
 

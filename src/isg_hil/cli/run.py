@@ -8,7 +8,7 @@ from contextlib import ExitStack
 
 from isg_hil.cli import options
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError, parse_scheduling_class
-from isg_hil.shell.run import HCU_VIA
+from isg_hil.bus.embedded import HCU_VIA
 
 
 def scheduling_class(text: str) -> SchedulingClass:

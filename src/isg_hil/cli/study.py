@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from isg_hil.cli import options
-from isg_hil.cli.common import UserError
+from isg_hil.errors import UserError
 from isg_hil.cycles import CYCLES
 from isg_hil.studies import lookahead as la
 

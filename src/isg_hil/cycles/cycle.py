@@ -18,6 +18,8 @@ from importlib import resources
 
 import numpy as np
 
+from isg_hil.errors import UserError
+
 KMH_PER_MPH = 1.609344
 
 
@@ -43,7 +45,7 @@ CYCLES: dict[str, CycleSpec] = {
 }
 
 
-class CycleError(ValueError):
+class CycleError(ValueError, UserError):
     """A cycle name, a segment table or a segment selection is wrong (one-line message)."""
 
 

@@ -17,6 +17,7 @@ import zipfile
 from pathlib import Path
 
 from isg_hil import config
+from isg_hil.errors import UserError
 from isg_hil.fmu.plant_model import parameters
 from isg_hil.plant.boundary import INPUTS, OUTPUTS
 
@@ -32,7 +33,7 @@ BASE_UNITS = {
 FACTORS = {"A.h": 3600.0}
 
 
-class FmuError(ValueError):
+class FmuError(ValueError, UserError):
     """An FMU that cannot be built, read or used as asked (one-line message)."""
 
 

@@ -10,10 +10,11 @@ from collections import Counter, deque
 import can
 import numpy as np
 
+from isg_hil.errors import UserError
 from isg_hil.realtime.quantiles import StreamQuantiles
 
 
-class ShellError(RuntimeError):
+class ShellError(RuntimeError, UserError):
     """A run on the bus that cannot go as asked (one-line message)."""
 
 

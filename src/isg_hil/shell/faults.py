@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass, field
 import can
 
 from isg_hil.bus.codec import COUNTER_MODULO, BusContract
+from isg_hil.errors import UserError
 
 FRAME_FAULTS = ("drop", "delay", "bad_crc", "frozen_counter", "out_of_range", "wrong_length")
 BUS_FAULTS = ("flood", "disconnect")
@@ -45,7 +46,7 @@ KINDS = FRAME_FAULTS + BUS_FAULTS + PLANT_FAULTS
 FLOOD_FIRST_ID = 0x010
 
 
-class FaultError(ValueError):
+class FaultError(ValueError, UserError):
     """A fault that cannot be injected as asked (one-line message)."""
 
 

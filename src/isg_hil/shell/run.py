@@ -19,7 +19,7 @@ from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
-from isg_hil.bus.embedded import EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
+from isg_hil.bus.embedded import HCU_VIA, EmbeddedBusError, channel_url, embedded_port, start_embedded_bus
 from isg_hil.bus.selection import describe, needs_embedded_server, open_bus, select_bus
 from isg_hil.processes import child_setup, end
 from isg_hil.realtime.schedclass import SchedulingClass, SchedulingClassError
@@ -39,7 +39,6 @@ class BusHandle:
         return f"{describe(self.config)}{extra}"
 
 
-HCU_VIA = ("embedded", "socketcand")    # how a child HCU joins the embedded bus
 
 
 def bring_up_bus(stack: ExitStack, interface: str | None, channel: str | None, port: int,

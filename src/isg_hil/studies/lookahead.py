@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from isg_hil.errors import UserError
+
 CYCLES = ("nedc", "wltc3b", "udds", "hwfet", "us06")
 T_AD = "0.2:3.0:0.1"
 STEPS = (1, 2, 3, 5)
@@ -43,7 +45,7 @@ RMS_WITHIN = 0.05
 T_AD_KEY, STEPS_KEY = "driver.lookahead.lookahead_time_s", "driver.lookahead.steps"
 
 
-class StudyError(ValueError):
+class StudyError(ValueError, UserError):
     """A study option that is wrong (one-line message)."""
 
 

@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from isg_hil.errors import UserError
 
-class OptimalError(ValueError):
+
+class OptimalError(ValueError, UserError):
     """An option of the bound that is wrong (one-line message)."""
 
 

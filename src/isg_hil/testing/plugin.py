@@ -76,13 +76,15 @@ HCU_STARVED = INCONCLUSIVE + "the HCU under test waited"
 
 
 def pytest_addoption(parser):
+    from isg_hil.bus.embedded import HCU_VIA
+
     g = parser.getgroup("isg-hil harness", "isg-hil: bus-level acceptance tests of an HCU")
     g.addoption("--interface", default=None, help="python-can interface (default: vcan0 if up, else the embedded bus)")
     g.addoption("--channel", default=None, help="python-can channel (e.g. vcan0)")
     g.addoption("--hcu-cmd", default=None, metavar="COMMAND",
                 help="the HCU under test (default: ours); gets CAN_INTERFACE, CAN_CHANNEL, ISG_HIL_TIME_SCALE")
     g.addoption("--hcu-external", action="store_true", help="the HCU is already on the bus; start none")
-    g.addoption("--hcu-via", default="embedded", choices=("embedded", "socketcand"),
+    g.addoption("--hcu-via", default="embedded", choices=HCU_VIA,
                 help="how the HCU under test joins the embedded bus: embedded (this package's python-can "
                      "interface; default) or socketcand (python-can's own client: an HCU without isg-hil)")
     g.addoption("--hcu-knowledge", default=None, metavar="ours|learn[:FILE]|linear|FILE",
