@@ -2,9 +2,11 @@
 
 A line starting with `! ` must fail (the docs show a failing run on purpose). Blocks marked
 ```text are shown but not run here (they need vcan0, root or a real CAN adapter; the vcan ones are
-run by tools/vcan-check.sh in a VM). The bus lane runs every page's commands but the acceptance
-harness's own runs (`pytest harness/...`), which the README's test command runs whole against our
-HCU; the soak lane runs the pages that have such runs, every command of them.
+run by tools/vcan-check.sh in a VM). The bus lane runs every page's commands but the long ones: the
+acceptance harness's own runs (`pytest harness/...`), which the README's test command runs whole
+against our HCU, and the whole look-ahead study (1160 closed-loop runs on both cores, which would
+starve the real-time runs beside it; `tests/test_study.py` runs the command on a small grid). The
+soak lane runs the pages that have such runs, every command of them.
 """
 
 import re
@@ -17,6 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = sorted((ROOT / "docs").glob("*.md"))
 HARNESS_RUN = re.compile(r"-m pytest\b.*\sharness(?:/\S*)?(?:\s|$)")   # harness/ as an argument
+WHOLE_STUDY = re.compile(r"isg-hil study lookahead(?!.*--cycle)")        # the default grid: every cycle
 
 
 def commands(page: Path) -> list[str]:
@@ -49,35 +52,38 @@ def run_as_written(where: str, line: str) -> None:
         assert ok, f"{where}: {command}\n{proc.stdout[-1500:]}\n{proc.stderr[-1500:]}"
 
 
-def runs_the_harness(line: str) -> bool:
-    return HARNESS_RUN.search(line) is not None
+def long_run(line: str) -> bool:
+    """A command the soak lane runs and the bus lane leaves out."""
+    return HARNESS_RUN.search(line) is not None or WHOLE_STUDY.search(line) is not None
 
 
-WITH_HARNESS_RUNS = [p for p in PAGES if any(map(runs_the_harness, commands(p)))]
+WITH_LONG_RUNS = [p for p in PAGES if any(map(long_run, commands(p)))]
 
 
 @pytest.mark.bus
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_the_commands_of_a_page_run_as_written(page):
     for line in commands(page):
-        if not runs_the_harness(line):
+        if not long_run(line):
             run_as_written(page.name, line)
 
 
 @pytest.mark.soak
-@pytest.mark.parametrize("page", WITH_HARNESS_RUNS, ids=lambda p: p.name)
-def test_a_page_with_harness_runs_runs_as_written(page):
+@pytest.mark.parametrize("page", WITH_LONG_RUNS, ids=lambda p: p.name)
+def test_a_page_with_long_runs_runs_as_written(page):
     for line in commands(page):
         run_as_written(page.name, line)
 
 
-def test_the_harness_runs_of_the_docs_are_told_apart():
-    """What the bus lane leaves to the soak lane is the harness's runs and nothing else."""
-    assert runs_the_harness(".venv/bin/python -m pytest harness/test_diagnostics.py --time-scale 3 -q")
-    assert runs_the_harness("! .venv/bin/python -m pytest -q harness --hcu-cmd x")
-    assert not runs_the_harness(".venv/bin/isg-hil run --to 20 --time-scale 3 --no-ui --out runs/docs-harness")
-    assert not runs_the_harness(".venv/bin/python -m pytest -q tests/test_codec.py --harness-out runs/x")
-    assert {p.name for p in WITH_HARNESS_RUNS} >= {"harness.md", "diagnostics.md"}
+def test_the_long_runs_of_the_docs_are_told_apart():
+    """What the bus lane leaves to the soak lane is the harness's runs and the whole study, nothing else."""
+    assert long_run(".venv/bin/python -m pytest harness/test_diagnostics.py --time-scale 3 -q")
+    assert long_run("! .venv/bin/python -m pytest -q harness --hcu-cmd x")
+    assert long_run(".venv/bin/isg-hil study lookahead --out runs/paper/lookahead")
+    assert not long_run(".venv/bin/isg-hil study lookahead --cycle ece15 --t-ad 0.5,1 --out runs/docs-study")
+    assert not long_run(".venv/bin/isg-hil run --to 20 --time-scale 3 --no-ui --out runs/docs-harness")
+    assert not long_run(".venv/bin/python -m pytest -q tests/test_codec.py --harness-out runs/x")
+    assert {p.name for p in WITH_LONG_RUNS} >= {"harness.md", "diagnostics.md", "results.md"}
 
 
 @pytest.mark.bus

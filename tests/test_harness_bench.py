@@ -14,7 +14,7 @@ import sys
 import xml.etree.ElementTree as ET
 
 import pytest
-from nested_harness import PLAIN, ROOT, SCALE, judged, judged_run, run_harness, without_isg_hil
+from nested_harness import FALLBACK_SCALES, PLAIN, ROOT, SCALE, judged, judged_run, not_judged, run_harness, without_isg_hil
 
 pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
 
@@ -173,27 +173,28 @@ PLAIN_SELECTION = ["harness/test_commands.py::test_command_periods_match_the_dbc
 
 @pytest.fixture(scope="module")
 def plain_hcu_runs(tmp_path_factory):
-    """Two nested harness runs at 1x against the plain HCU through the socketcand endpoint, one after
-    the other: the driver told the HCU's description, and told ours. Side by side they once failed
-    (a 43-45 ms gap of the plain HCU's frames, at normal priority, that no watcher saw), so they no longer share the two cores. At 1x there is no lower scale to fall back to:
-    a run its bench could not judge fails the test that needs it (`judged`)."""
+    """Two nested harness runs against the plain HCU through the socketcand endpoint, one after the
+    other (side by side, the plain HCU at normal priority shares two cores with two benches): the
+    driver told the HCU's description, and told ours. Each runs at the harness's CI scale and again
+    at each lower scale of FALLBACK_SCALES while it did not give the verdict its test needs
+    (`not_judged`); a run not judged at 1x fails that test (`judged`)."""
     done = {}
-    for knowledge, selection in (("described", PLAIN_SELECTION), ("ours", PLAIN_SELECTION[2:])):
-        where = tmp_path_factory.mktemp(f"plain-{knowledge}")
-        junit, out = where / "junit.xml", where / "results"
+    for knowledge, selection, needs in (("described", PLAIN_SELECTION, "pass"), ("ours", PLAIN_SELECTION[2:], "failure")):
         spec = str(PLAIN.with_suffix(".toml")) if knowledge == "described" else "ours"
-        command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *selection, "--time-scale", "1",
-                   "--harness-out", str(out), "--junitxml", str(junit), "--hcu-cmd", without_isg_hil(PLAIN),
-                   "--hcu-via", "socketcand", "--hcu-knowledge", spec]
-        proc = subprocess.run(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=600)
-        done[knowledge] = (subprocess.CompletedProcess(proc.args, proc.returncode, proc.stdout, ""), junit)
+        extra = ("--hcu-via", "socketcand", "--hcu-knowledge", spec)
+        for scale in [SCALE] + [s for s in FALLBACK_SCALES if float(s) < float(SCALE)]:
+            where = tmp_path_factory.mktemp(f"plain-{knowledge}-{scale}x")
+            proc, junit, _ = run_harness(where, selection, without_isg_hil(PLAIN), scale, extra)
+            if not_judged(proc, needs) is None:
+                break
+        done[knowledge] = (proc, junit)
     return done
 
 
 def test_an_hcu_with_only_python_can_passes_through_the_socketcand_endpoint(plain_hcu_runs):
     """An HCU written from the DBC alone (python-can, cantools, can-isotp, udsoncan; isg_hil refused at import) joins the
-    embedded bus through python-can's own socketcand client, and passes REQ-COM-1/2 and REQ-FUN-1 at
-    1x, the bench's driver told of its linear pedal map and its regeneration (tests/hcus/plain_hcu.toml)."""
+    embedded bus through python-can's own socketcand client, and passes REQ-COM-1/2 and REQ-FUN-1 (at
+    the CI scale, or a lower one where the bench could not judge there), the bench's driver told of its linear pedal map and its regeneration (tests/hcus/plain_hcu.toml)."""
     proc, junit = plain_hcu_runs["described"]
     judged(proc, "pass")
     output = proc.stdout

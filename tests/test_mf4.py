@@ -119,3 +119,15 @@ def test_the_cli_without_asammdf_says_which_extra_in_one_line(tmp_path):
     assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr
     assert proc.stderr.strip().splitlines() == ["isg-hil: error: MF4 needs asammdf: install the mf4 extra "
                                                 "(pip install 'isg-hil[mf4]')"], proc.stderr
+
+
+def test_a_process_that_leaves_mf4_out_loads_python_can_without_asammdf():
+    """Our HCU's process (`isg-hil hcu`) writes no MF4: python-can then loads without asammdf, and
+    in that process MF4 is said to be unavailable rather than half there."""
+    code = ("import sys\nfrom isg_hil.bus import mf4\nmf4.leave_out()\nimport can, can.io.mf4\n"
+            "print(can.io.mf4.asammdf is None, 'pandas' in sys.modules, mf4.available())")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.split() == ["True", "False", "False"], proc.stderr
+    already = "import can\nfrom isg_hil.bus import mf4\nmf4.leave_out()\nprint(mf4.available())"
+    proc = subprocess.run([sys.executable, "-c", already], capture_output=True, text=True, check=True)
+    assert proc.stdout.split() == ["True"], proc.stderr          # python-can loaded first: nothing changes

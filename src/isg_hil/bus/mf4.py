@@ -43,6 +43,20 @@ def require():
     return mf4
 
 
+def leave_out() -> None:
+    """Have python-can load without asammdf in a process that reads and writes no MF4 (our HCU).
+
+    python-can imports asammdf, and with it pandas and canmatrix, whenever it is imported, for its
+    MF4 reader and writer, used or not: most of python-can's import time, paid at every start of the
+    process (many times over in the vcan VM's emulated CPU). python-can treats an asammdf that cannot
+    be imported as MF4 support not installed. Call it before python-can is first imported; it changes
+    nothing once python-can (or asammdf) is loaded."""
+    import sys
+
+    if "can" not in sys.modules:
+        sys.modules.setdefault("asammdf", None)        # `import asammdf` then raises ImportError
+
+
 def available() -> bool:
     try:
         require()
