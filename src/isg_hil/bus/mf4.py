@@ -43,6 +43,10 @@ def require():
     return mf4
 
 
+def is_mf4(path: Path) -> bool:
+    return Path(path).suffix.lower() == ".mf4"
+
+
 def leave_out() -> None:
     """Have python-can load without asammdf in a process that reads and writes no MF4 (our HCU).
 

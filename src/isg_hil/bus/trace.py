@@ -23,6 +23,7 @@ import can
 import numpy as np
 
 from isg_hil.bus.codec import BusContract
+from isg_hil.bus.mf4 import is_mf4
 from isg_hil.errors import UserError
 
 
@@ -39,10 +40,6 @@ def mf4_support():
     except mf4.Mf4Unavailable as exc:
         raise TraceError(str(exc)) from None
     return mf4
-
-
-def is_mf4(path: Path) -> bool:
-    return Path(path).suffix.lower() == ".mf4"
 
 
 class TraceWriter:

@@ -12,8 +12,9 @@ from pathlib import Path
 from isg_hil import sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.selection import open_bus
-from isg_hil.bus.trace import TraceWriter, convert_trace, is_mf4, mf4_support
-from isg_hil.cli.common import say, warn
+from isg_hil.bus.mf4 import is_mf4
+from isg_hil.bus.trace import TraceWriter, convert_trace, mf4_support
+from isg_hil.cli.common import say, warn, writes_mf4
 from isg_hil.fmu.plant_fmu import open_plant_fmu
 from isg_hil.realtime.loop import kept_time, missed_pct
 from isg_hil.run_inputs import hcu_knowledge, prepare_run, seed_learning, write_learned_hcu
@@ -30,7 +31,7 @@ def plant_session(args, stack: ExitStack, port: int):
     contract = BusContract(args.dbc)
     cal, opts, cycle, out = prepare_run(args)
     cal = hcu_knowledge(cal, args.hcu_knowledge)
-    if args.mf4 or (args.trace is not None and is_mf4(args.trace)):
+    if writes_mf4(args):
         mf4_support()                                 # before anything starts: one line, not a traceback at the end
     faults = [parse_fault_spec(text) for text in args.fault]
     for scheduled in faults:

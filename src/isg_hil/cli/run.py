@@ -36,9 +36,11 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args) -> int:
+    from isg_hil.cli.common import python_can_for, say
+
+    python_can_for(args)                     # first: before anything imports python-can
     from isg_hil.bus.embedded import embedded_port, port_is_free
     from isg_hil.cli.bench import finish, plant_session, read_hcu_dtcs
-    from isg_hil.cli.common import say
     from isg_hil.realtime.cpu import CpuClock
     from isg_hil.realtime.freeze import FreezeProbes
     from isg_hil.realtime.memory import PERIOD_S as MEMORY_PERIOD_S
