@@ -47,6 +47,17 @@ def test_command_periods_while_the_bench_freezes(bench):
 """
 
 
+def two_attempts(tmp_path) -> tuple[str, str]:
+    """`--requirements` with harness/requirements.toml but `[bench] attempts = 2`: the tests below
+    prove what the harness does after the configured attempts, whatever their number, and each
+    attempt they make is one the bench overruns on purpose."""
+    text, n = re.subn(r"(?m)^attempts = \d+$", "attempts = 2", (ROOT / "harness" / "requirements.toml").read_text())
+    assert n == 1, "harness/requirements.toml has no [bench] attempts line"
+    path = tmp_path / "requirements-2-attempts.toml"
+    path.write_text(text)
+    return "--requirements", str(path)
+
+
 def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_path):
     """The bench freezes (fault `bench_pause`, as a stall of the host would freeze it) in every
     attempt. Where that breaks the requirement (the HCU rightly reacts to its silent peers), the
@@ -55,7 +66,7 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     pass stands and the stall is recorded."""
     tests = tmp_path / "test_bench_stall.py"
     tests.write_text(BENCH_STALL_TESTS)
-    proc, junit, _ = run_harness(tmp_path, str(tests), None)
+    proc, junit, _ = run_harness(tmp_path, str(tests), None, extra=two_attempts(tmp_path))
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert "inconclusive: the bench overran by" in output and "none clean" in output, output[-3000:]
@@ -65,7 +76,7 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     errors = [e.get("message", "") for e in frozen.iter("error")]
     assert errors and "the bench overran by" in errors[0], errors
     properties = {p.get("name"): p.get("value") for p in frozen.iter("property")}
-    assert properties.get("attempts") == "5" and "overran" in properties.get("bench_overruns", ""), properties
+    assert properties.get("attempts") == "2" and "overran" in properties.get("bench_overruns", ""), properties
     passed = cases["test_command_periods_while_the_bench_freezes"]
     assert not list(passed.iter("failure")) and not list(passed.iter("error")), output[-3000:]
     properties = {p.get("name"): p.get("value") for p in passed.iter("property")}
@@ -92,19 +103,19 @@ def test_judged_only_at_real_time(bench):
 
 
 def test_a_test_no_attempt_judged_is_judged_at_the_fallback_time_scale(tmp_path):
-    """--fallback-time-scale 1: a test whose bench overran in all 5 attempts at 3x is run again at
-    1x, where it passes; the pass stands, with its 6 tries and the scale in the table and JUnit."""
+    """--fallback-time-scale 1: a test whose bench overran in both attempts at 3x (`two_attempts`) is
+    run again at 1x, where it passes; the pass stands, with its 3 tries and the scale in the table and JUnit."""
     tests = tmp_path / "test_fallback.py"
     tests.write_text(FALLBACK_TESTS)
-    proc, junit, _ = run_harness(tmp_path, str(tests), None, "3", ("--fallback-time-scale", "1"))
+    proc, junit, _ = run_harness(tmp_path, str(tests), None, "3", ("--fallback-time-scale", "1", *two_attempts(tmp_path)))
     output = proc.stdout + proc.stderr
     assert proc.returncode == 0, output[-3000:]
-    assert "1 tests: 1 passed, 0 failed" in output and "6 (then 1x)" in output, output[-3000:]
+    assert "1 tests: 1 passed, 0 failed" in output and "3 (then 1x)" in output, output[-3000:]
     case = next(ET.parse(junit).getroot().iter("testcase"))
     assert not list(case.iter("failure")) and not list(case.iter("error")), output[-3000:]
     properties = {p.get("name"): p.get("value") for p in case.iter("property")}
-    assert properties.get("attempts") == "6" and properties.get("fallback_time_scale") == "1.0", properties
-    assert properties["bench_overruns"].count("the bench overran by") == 5, properties
+    assert properties.get("attempts") == "3" and properties.get("fallback_time_scale") == "1.0", properties
+    assert properties["bench_overruns"].count("the bench overran by") == 2, properties
 
 
 def test_an_unmet_precondition_is_inconclusive_and_named(tmp_path):
@@ -155,7 +166,8 @@ def test_an_hcu_starved_of_its_core_is_an_error_not_a_failure(tmp_path):
     sees the wait in the HCU's run-queue figure: an error after every attempt ("HCU starved"),
     never a failure. The `stall` fault above (the HCU sleeps 50 ms by itself) still fails."""
     hcu = f"{sys.executable} {ROOT / 'tests' / 'hcus' / 'starved_hcu.py'}"
-    proc, junit, _ = judged_run(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu, "starved")
+    proc, junit, _ = judged_run(tmp_path, "harness/test_commands.py::test_command_periods_match_the_dbc", hcu, "starved",
+                                two_attempts(tmp_path))
     output = proc.stdout + proc.stderr
     assert proc.returncode == 1, output[-3000:]
     assert "inconclusive: the HCU under test waited" in output and "none clean" in output, output[-3000:]
