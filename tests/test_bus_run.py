@@ -20,6 +20,8 @@ import pytest
 from isg_hil.bus.codec import BusContract, default_dbc
 
 pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
+# the tests of the one shared run go to one xdist worker (the bus lane's --dist loadgroup): it runs once
+SHARED_RUN = pytest.mark.xdist_group("test_bus_run.bus_run")
 
 ISG_HIL = [sys.executable, "-m", "isg_hil.cli"]
 
@@ -75,6 +77,7 @@ def bus_run(tmp_path_factory):
     return out, trace, seen_hcu, proc.pid
 
 
+@SHARED_RUN
 def test_run_uses_two_processes_and_writes_summary_and_trace(bus_run):
     out, trace, seen_hcu, plant_pid = bus_run
     summary = json.loads((out / "summary.json").read_text())
@@ -92,6 +95,7 @@ def test_run_uses_two_processes_and_writes_summary_and_trace(bus_run):
     assert trace.stat().st_size > 0
 
 
+@SHARED_RUN
 def test_cantools_decodes_every_frame_and_every_message_appears(bus_run):
     _, trace, _, _ = bus_run
     done = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", str(default_dbc())],
@@ -105,6 +109,7 @@ def test_cantools_decodes_every_frame_and_every_message_appears(bus_run):
     assert names == cyclic
 
 
+@SHARED_RUN
 def test_median_periods_are_the_dbc_cycle_times_divided_by_the_time_scale(bus_run):
     from isg_hil.realtime.loop import kept_time, missed_pct
 
@@ -121,6 +126,7 @@ def test_median_periods_are_the_dbc_cycle_times_divided_by_the_time_scale(bus_ru
         assert s["crc_errors"] == 0, name
 
 
+@SHARED_RUN
 def test_bus_run_is_equivalent_to_the_offline_loop(bus_run, tmp_path):
     """Same segment and options: distance 1 %, speed RMS 0.3 km/h, regen 5 %, pedal switches ±2."""
     out, _, _, _ = bus_run

@@ -61,6 +61,7 @@ WITH_LONG_RUNS = [p for p in PAGES if any(map(long_run, commands(p)))]
 
 
 @pytest.mark.bus
+@pytest.mark.xdist_group("test_docs")    # one worker: clean_runs removes every runs/docs-* after each page
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_the_commands_of_a_page_run_as_written(page):
     for line in commands(page):
@@ -87,6 +88,7 @@ def test_the_long_runs_of_the_docs_are_told_apart():
 
 
 @pytest.mark.bus
+@pytest.mark.xdist_group("test_docs")
 def test_the_readme_s_tour_runs_as_written():
     """Every command of the README's sh blocks after its first (the two fresh-machine commands, which are
     CI itself) runs as written from the repository root."""

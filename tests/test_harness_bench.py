@@ -203,6 +203,7 @@ def plain_hcu_runs(tmp_path_factory):
     return done
 
 
+@pytest.mark.xdist_group("plain_hcu_runs")       # one worker: the runs are made once
 def test_an_hcu_with_only_python_can_passes_through_the_socketcand_endpoint(plain_hcu_runs):
     """An HCU written from the DBC alone (python-can, cantools, can-isotp, udsoncan; isg_hil refused at import) joins the
     embedded bus through python-can's own socketcand client, and passes REQ-COM-1/2 and REQ-FUN-1 (at
@@ -224,6 +225,7 @@ def test_the_python_can_only_hcu_cannot_import_isg_hil():
     assert probe.stdout.split() == ["can", "cantools", "refused:", "isg_hil"], probe.stdout
 
 
+@pytest.mark.xdist_group("plain_hcu_runs")       # one worker: the runs are made once
 def test_the_driver_told_the_wrong_pedal_map_fails_the_launch_for_the_bench_s_sake(plain_hcu_runs):
     """The same HCU, the bench's driver assuming our pedal map and regeneration (the default): it
     presses too little for the plain HCU's linear map and REQ-FUN-1 fails (measured: 18.8 km/h by

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
+pytestmark = [pytest.mark.bus,   # the bus lane: processes on a bus in real time (pytest -m bus)
+              pytest.mark.xdist_group("test_replay.recording")]   # one worker: the recording is made once
 
 ROOT = Path(__file__).resolve().parents[1]
 ISG_HIL = [sys.executable, "-m", "isg_hil.cli"]
