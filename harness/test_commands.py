@@ -15,7 +15,7 @@ def test_command_periods_match_the_dbc(bench, requirements):
     run.wait_done()
     limits = requirements["periods"]
     for message in COMMANDS:
-        p = run.view.period(message, t_from=1.0)
+        p = run.view.period(message, t_from=1.0, t_to=run.duration_s)    # the scenario, as the bench watches it
         assert p.frames > 100, f"REQ-COM-1: {message}: only {p.frames} frames seen"
         assert p.within(limits["tolerance"]), f"REQ-COM-1: {p} is off by more than {limits['tolerance']:.0%}"
         assert p.max_ms < limits["max_gap_cycles"] * p.cycle_ms, (

@@ -14,7 +14,8 @@ under test), waits until the HCU has answered and the cycle runs, and returns a 
 the decoded bus view (`run.view`), the fault injector (`run.inject(...)`, `with run.fault(...)`),
 `run.require(condition, "what must hold")` for a test's precondition, `run.restart_hcu()` (stop
 the HCU under test, by SIGKILL unless asked otherwise, and start it again), and the end of the run
-(`run.wait_done()` → summary). Every HCU the plugin starts gets `ISG_HIL_HCU_MEMORY`, a fault
+(`run.wait_done()` → summary; `run.duration_s` is the scenario's simulated length, the window
+the bench drives and watches, so the one a check of the HCU's timing should judge). Every HCU the plugin starts gets `ISG_HIL_HCU_MEMORY`, a fault
 memory file of the test's own (ours keeps its DTCs there across restarts).
 
 Fixture `uds`: a UDS tester (`isg_hil.diag.tester.UdsTester`: udsoncan's client over can-isotp)
@@ -306,6 +307,12 @@ class BenchRun:
         return self.out / "trace.log"
 
     @property
+    def duration_s(self) -> float:
+        """The scenario's simulated length: the time the bench drives and watches (after it the
+        plant is shutting down and the HCU's peers fall silent)."""
+        return self.process.params.scenario.duration_s
+
+    @property
     def contract(self):
         return self.view.contract
 
@@ -377,8 +384,7 @@ class BenchRun:
     def _during(self, episodes) -> list[list[float]]:
         from isg_hil.realtime.schedstat import in_simulated_time
 
-        return in_simulated_time(episodes, self.process.started_wall, self.process.time_scale,
-                                 self.process.params.scenario.duration_s)
+        return in_simulated_time(episodes, self.process.started_wall, self.process.time_scale, self.duration_s)
 
 
 class HarnessBench:
