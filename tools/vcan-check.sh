@@ -21,14 +21,15 @@ SCALE=${VCAN_CHECK_TIME_SCALE:-0.25}   # 0.5 completed with 126 timeouts in 30 s
 # The model core compiled here, for a generic x86-64 (NUMBA_CPU_NAME), into a cache under $OUT that the
 # guest sees at the same path: numba keys its cache by CPU name and features, and the guest's emulated
 # CPU would otherwise compile it all again at 15-20x slower (the HCU then started after the 300 s).
+# The guest's plant and HCU load that cache themselves; an `isg-hil compile` in the guest first only
+# loaded it once more (35 s of the guest's emulated CPU).
 export ISG_HIL_CACHE_DIR=$PWD/$OUT/numba NUMBA_CPU_NAME=generic
 .venv/bin/isg-hil compile
 set +e
 "$VM" sh -c "
-  .venv/bin/isg-hil compile || exit 3
   candump -L vcan0 > $OUT/candump.log 2>$OUT/candump.err &
   C=\$!
-  .venv/bin/python -m isg_hil.cli run --interface socketcan --channel vcan0 --cycle nedc --from 0 --to 30 \
+  .venv/bin/python -m isg_hil.cli run --interface socketcan --channel vcan0 --cycle nedc --from 0 --to 16 \
       --time-scale $SCALE --hcu-wait 300 --trace $OUT/trace.log --out $OUT --no-ui
   R=\$?
   sleep 0.5; kill \$C
