@@ -3,7 +3,7 @@
 Each case runs the harness test of that requirement (`pytest harness/...`) against
 `tests/hcus/faulty_hcu.py --fault NAME` and checks that it fails, that the failure names the
 requirement, that the JUnit report says so and that the failing test's trace was kept; our HCU
-passes the same selection. `tests/test_harness_bench.py` proves the other side: what the bench
+passes the same selection (the harness run of the README's test command, and here in the soak lane). `tests/test_harness_bench.py` proves the other side: what the bench
 could not judge is never a failure of the HCU.
 """
 
@@ -12,8 +12,6 @@ import xml.etree.ElementTree as ET
 
 import pytest
 from nested_harness import ROOT, judged_run
-
-pytestmark = pytest.mark.bus     # the bus lane: processes on a bus in real time (pytest -m bus)
 
 FAULTY = ROOT / "tests" / "hcus" / "faulty_hcu.py"
 
@@ -37,6 +35,7 @@ CASES = {
 }
 
 
+@pytest.mark.bus                 # the bus lane: processes on a bus in real time (pytest -m bus)
 @pytest.mark.parametrize("fault", sorted(CASES))
 def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
     selection, requirement, words = CASES[fault]
@@ -53,8 +52,13 @@ def test_a_faulty_hcu_fails_the_requirement_it_breaks(tmp_path, fault):
     assert f"trace kept: {traces[0]}" in output                      # the failure names the file
 
 
+@pytest.mark.soak
 def test_our_hcu_passes_the_same_requirements(tmp_path):
-    """The same selection passes against our HCU, so each failure above is the fault's."""
+    """The same selection passes against our HCU, so each failure above is the fault's.
+
+    In the soak lane: the README's test command runs the whole harness against our HCU after the
+    bus lane, which judges this selection and every other test; this nested run was a second
+    judgement of the same tests (67 s of a bus-lane worker)."""
     selections = sorted({selection for selection, _, _ in CASES.values()})
     proc, junit, out = judged_run(tmp_path, selections, None, "pass")
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
