@@ -131,3 +131,13 @@ def test_a_process_that_leaves_mf4_out_loads_python_can_without_asammdf():
     already = "import can\nfrom isg_hil.bus import mf4\nmf4.leave_out()\nprint(mf4.available())"
     proc = subprocess.run([sys.executable, "-c", already], capture_output=True, text=True, check=True)
     assert proc.stdout.split() == ["True"], proc.stderr          # python-can loaded first: nothing changes
+
+
+def test_the_harness_bench_process_imports_its_entry_point_before_python_can():
+    """The harness's bench process (multiprocessing spawn) imports `isg_hil.testing.bench` and the
+    scenario it is given before `_bench_main` runs, which leaves MF4 out: neither may import
+    python-can (nor cantools, which imports it), or the bench would load asammdf at every start."""
+    code = ("import sys\nimport isg_hil.testing.bench, isg_hil.testing.scenarios\n"
+            "print(sorted(m for m in ('can', 'cantools', 'asammdf') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import cantools
 
-from isg_hil.bus.e2e import Profile2Crc
+from isg_hil.bus.e2e import COUNTER_MODULO, Profile2Crc
 from isg_hil.errors import UserError
 from isg_hil.signals import HcuCommands, VehicleStatus
 from isg_hil.units import KMH, RPM
@@ -49,7 +49,6 @@ UNIT_TO_SI = {
     "": 1.0, "Nm": 1.0, "V": 1.0, "A": 1.0, "g/s": 1.0,
     "rpm": RPM, "km/h": KMH, "%": 0.01, "kW": 1000.0,
 }
-COUNTER_MODULO = 16
 FIELD_KINDS = {"bool": bool, "int": int, "float": float}
 
 

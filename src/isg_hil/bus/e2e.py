@@ -13,7 +13,8 @@ CRC is crc(0) XOR the contribution of each of its bytes: one table lookup per by
 
 from __future__ import annotations
 
-from cantools.autosar.end_to_end import compute_profile2_crc
+COUNTER_MODULO = 16          # profile 2's alive counter: 4 bits
+
 
 
 class Profile2Crc:
@@ -22,6 +23,8 @@ class Profile2Crc:
     def __init__(self, data_id: int, length: int):
         if length < 2:
             raise ValueError("E2E profile 2 needs at least 2 bytes")
+        from cantools.autosar.end_to_end import compute_profile2_crc   # (cantools imports python-can)
+
         self.data_id, self.length = data_id, length
         zero = bytes(length)
         self.base = compute_profile2_crc(zero, data_id)

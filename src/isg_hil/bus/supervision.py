@@ -14,7 +14,8 @@ the two apart: lost communication vs. invalid data).
 
 from __future__ import annotations
 
-from isg_hil.bus.codec import COUNTER_MODULO, MessageCodec
+from isg_hil.bus.codec import MessageCodec
+from isg_hil.bus.e2e import COUNTER_MODULO
 
 
 class MessageSupervisor:

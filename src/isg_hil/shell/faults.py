@@ -33,11 +33,15 @@ import math
 import random
 from collections import deque
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
-import can
-
-from isg_hil.bus.codec import COUNTER_MODULO, BusContract
+from isg_hil.bus.e2e import COUNTER_MODULO
 from isg_hil.errors import UserError
+
+if TYPE_CHECKING:
+    import can
+
+    from isg_hil.bus.codec import BusContract
 
 FRAME_FAULTS = ("drop", "delay", "bad_crc", "frozen_counter", "out_of_range", "wrong_length")
 BUS_FAULTS = ("flood", "disconnect")
@@ -267,8 +271,8 @@ class FaultInjector:
                 data[0] = codec.crc(data)
             elif kind == "wrong_length":
                 data = (data + bytearray(8))[:fault.length]
-            msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(data), dlc=len(data),
-                              is_extended_id=False, timestamp=msg.timestamp)
+            msg = _message(arbitration_id=msg.arbitration_id, data=bytes(data), dlc=len(data),
+                           is_extended_id=False, timestamp=msg.timestamp)
         return msg
 
     def incoming_allowed(self) -> bool:
@@ -286,8 +290,8 @@ class FaultInjector:
         while self.delayed and self.delayed[0][0] <= t:
             _, msg = self.delayed.popleft()
             if not self.disconnected:
-                out.append(can.Message(arbitration_id=msg.arbitration_id, data=msg.data, is_extended_id=False,
-                                       timestamp=now_wall))
+                out.append(_message(arbitration_id=msg.arbitration_id, data=msg.data, is_extended_id=False,
+                                    timestamp=now_wall))
         for active in self.active.values():
             if active.fault.kind != "flood":
                 continue
@@ -297,10 +301,18 @@ class FaultInjector:
             rng = self.flood_rng
             for _ in range(n):
                 frame_id = FLOOD_FIRST_ID + rng.randrange(0x90)       # 0x010..0x09F: unknown to the DBC
-                out.append(can.Message(arbitration_id=frame_id, data=rng.randbytes(8), is_extended_id=False,
-                                       timestamp=now_wall))
+                out.append(_message(arbitration_id=frame_id, data=rng.randbytes(8), is_extended_id=False,
+                                    timestamp=now_wall))
                 active.affected += 1
         return out
 
     def report(self) -> list[dict]:
         return [a.as_dict() for a in self.history]
+
+
+def _message(**fields) -> can.Message:
+    """A frame; python-can is imported at the first fault that makes one, so that the bench process
+    can load python-can without asammdf (`isg_hil.bus.mf4.leave_out`) after importing this module."""
+    import can
+
+    return can.Message(**fields)

@@ -79,6 +79,9 @@ class _Control:
 
 def _bench_main(conn, params: BenchParams) -> None:
     """Entry point of the bench process."""
+    from isg_hil.bus.mf4 import leave_out
+
+    leave_out()                           # the bench writes a candump trace, no MF4: python-can without asammdf
     from isg_hil import config
     from isg_hil.bus.codec import BusContract
     from isg_hil.bus.selection import open_bus
