@@ -44,7 +44,7 @@ def test_torque_requests_stay_within_the_reported_limits(bench, requirements):
     run.wait_done()
     view, tol, age = run.view, requirements["torque"]["tolerance_Nm"], requirements["torque"]["limit_age_s"]
 
-    end = run.process.params.scenario.duration_s
+    end = run.duration_s
     ems = view.table("HCU_EmsCommand", 0.5, end)
     t, request = ems["t"], ems["EngineTorqueRequest"]
     torque_mode = ems["EngineMode"] == EngineMode.TORQUE

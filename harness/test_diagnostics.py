@@ -88,7 +88,7 @@ def confirmed_within(run, uds, requirements, handle, code: str, window: str, req
 def test_a_clean_run_sets_no_dtc(bench, uds):
     run = bench.start("launch_from_standstill")
     wait_answering(uds)
-    at(run, run.process.params.scenario.duration_s - 1.0)
+    at(run, run.duration_s - 1.0)
     assert not held(uds), f"REQ-DIA-1: DTCs after a run without faults: {', '.join(held(uds))}"
 
 

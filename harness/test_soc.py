@@ -9,7 +9,7 @@ def test_soc_stays_inside_its_window(bench, requirements, scenario):
     run = bench.start(scenario)
     run.wait_done()
     w = requirements["soc"]
-    t, soc = run.view.series("Soc", 0.0, run.process.params.scenario.duration_s)
+    t, soc = run.view.series("Soc", 0.0, run.duration_s)
     assert soc.size > 1000, f"only {soc.size} BMS_Status frames seen"
     low, high = w["min_pct"] - w["tolerance_pct"], w["max_pct"] + w["tolerance_pct"]
     assert soc.min() >= low, (f"REQ-SOC-1: SoC fell to {soc.min():.2f} % at {t[soc.argmin()]:.1f} s "

@@ -357,8 +357,7 @@ class BenchRun:
 
     def wait_done(self) -> dict:
         """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
-        duration = self.process.params.scenario.duration_s
-        self.summary = self.process.wait_done(duration / self.process.time_scale + 60.0)
+        self.summary = self.process.wait_done(self.duration_s / self.process.time_scale + 60.0)
         self.view.wait_until_seen(time.time(), CATCH_UP_S)    # the HCU still sends: the view catches up
         return self.summary
 
