@@ -47,3 +47,10 @@ def test_each_verb_is_one_module_of_the_cli_package():
     for path, func in seen:
         assert func is not None, f"isg-hil {' '.join(path)} has no handler"
         assert func.__module__ == f"isg_hil.cli.{path[0]}", (path, func.__module__)
+
+
+def test_the_result_table_shows_a_real_time_factor_below_one_as_it_is():
+    """A bus run at 0.25x (the vcan VM) showed "0x": below 10 the factor keeps two digits."""
+    from isg_hil.rundir import _factor
+
+    assert [_factor(x) for x in (11849.8, 2.97, 0.25, 0.0)] == ["11,850x", "3x", "0.25x", "0x"]

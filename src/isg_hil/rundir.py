@@ -133,10 +133,16 @@ def print_summary(out: Path, s: dict) -> None:
         ("mech brake / regen", f"{e['mech_brake']:.0f} / {e['regen']:.0f} kJ"),
         ("SoC start -> end", f"{s['soc']['start']:.3f} -> {s['soc']['end']:.3f}"),
         ("fuel", f"{s['fuel']['grams']:.1f} g, {s['fuel']['l_per_100km']:.2f} L/100 km"),
-        ("real-time factor", f"{s['realtime_factor']:.0f}x ({s['loop']} model)"),
+        ("real-time factor", f"{_factor(s['realtime_factor'])} ({s['loop']} model)"),
         *_bus_rows(s.get("bus")),
         *_plant_rows(s.get("plant")),
     ]:
         table.add_row(name, value)
     Console().print(table)
     print(out)
+
+
+def _factor(x: float) -> str:
+    """A real-time factor as shown: whole above 10 (11,850x), two significant digits below (0.25x
+    in the vcan VM, where a whole number showed 0x)."""
+    return f"{x:,.0f}x" if x >= 10 else f"{x:.2g}x"
