@@ -16,7 +16,6 @@ from __future__ import annotations
 COUNTER_MODULO = 16          # profile 2's alive counter: 4 bits
 
 
-
 class Profile2Crc:
     """`crc(payload)` equals `compute_profile2_crc(payload, data_id)` for payloads of `length` bytes."""
 
