@@ -18,8 +18,10 @@ def test_command_periods_match_the_dbc(bench, requirements):
         p = run.view.period(message, t_from=1.0, t_to=run.duration_s)    # the scenario, as the bench watches it
         assert p.frames > 100, f"REQ-COM-1: {message}: only {p.frames} frames seen"
         assert p.within(limits["tolerance"]), f"REQ-COM-1: {p} is off by more than {limits['tolerance']:.0%}"
-        assert p.max_ms < limits["max_gap_cycles"] * p.cycle_ms, (
-            f"REQ-COM-1: {p}: a gap reaches the receivers' timeout ({limits['max_gap_cycles']:g} cycles)")
+        timeout_ms = limits["max_gap_cycles"] * p.cycle_ms
+        run.expect(p.max_ms < timeout_ms,
+                   f"REQ-COM-1: {p}: a gap reaches the receivers' timeout ({limits['max_gap_cycles']:g} cycles)",
+                   seen_by=p.first_gap_seen(timeout_ms))
 
 
 @pytest.mark.requirement("REQ-COM-2", "command frames carry valid CRCs and alive counters")

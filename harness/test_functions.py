@@ -16,8 +16,8 @@ def test_launch_from_standstill_reaches_the_target_speed(bench):
     assert lagging.mean() < 0.01, f"REQ-FUN-1: GearRequest differs from the driver's GearSelect in {lagging.sum()} frames"
     t, v = run.view.series("VehicleSpeed", 6.0, 12.0)
     reached = first_time(t, v >= 18.0)
-    assert reached is not None and reached <= 10.5, (
-        f"REQ-FUN-1: the car reached {v.max():.1f} km/h by 12 s (target 20 km/h at 9 s)")
+    run.expect(reached is not None and reached <= 10.5,
+               f"REQ-FUN-1: the car reached {v.max():.1f} km/h by 12 s (target 20 km/h at 9 s)", seen_by=10.5)
     assert summary["engine_stalls"] == 0, f"REQ-FUN-1: the engine stalled {summary['engine_stalls']} times"
 
 

@@ -2,6 +2,8 @@
 
 import pytest
 
+from isg_hil.testing.checks import first_time
+
 
 @pytest.mark.requirement("REQ-SOC-1", "the SoC stays inside its window from a low and from a high start")
 @pytest.mark.parametrize("scenario", ["soc_low", "soc_high"])
@@ -12,7 +14,7 @@ def test_soc_stays_inside_its_window(bench, requirements, scenario):
     t, soc = run.view.series("Soc", 0.0, run.duration_s)
     assert soc.size > 1000, f"only {soc.size} BMS_Status frames seen"
     low, high = w["min_pct"] - w["tolerance_pct"], w["max_pct"] + w["tolerance_pct"]
-    assert soc.min() >= low, (f"REQ-SOC-1: SoC fell to {soc.min():.2f} % at {t[soc.argmin()]:.1f} s "
-                              f"(window {w['min_pct']:g}-{w['max_pct']:g} %)")
-    assert soc.max() <= high, (f"REQ-SOC-1: SoC rose to {soc.max():.2f} % at {t[soc.argmax()]:.1f} s "
-                               f"(window {w['min_pct']:g}-{w['max_pct']:g} %)")
+    run.expect(soc.min() >= low, f"REQ-SOC-1: SoC fell to {soc.min():.2f} % at {t[soc.argmin()]:.1f} s "
+                                 f"(window {w['min_pct']:g}-{w['max_pct']:g} %)", seen_by=first_time(t, soc < low))
+    run.expect(soc.max() <= high, f"REQ-SOC-1: SoC rose to {soc.max():.2f} % at {t[soc.argmax()]:.1f} s "
+                                  f"(window {w['min_pct']:g}-{w['max_pct']:g} %)", seen_by=first_time(t, soc > high))

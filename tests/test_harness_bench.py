@@ -44,6 +44,18 @@ def test_command_periods_while_the_bench_freezes(bench):
     run.wait_done()
     p = run.view.period("HCU_EmsCommand", t_from=1.0)
     assert p.max_ms < 3 * p.cycle_ms, f"REQ-COM-1: {p}"
+
+
+@pytest.mark.requirement("REQ-FUN-1", "a launch from standstill follows the driver's gear and reaches 20 km/h")
+def test_a_failure_on_the_bus_before_the_bench_freezes(bench):
+    run = bench.start("launch_from_standstill")
+    run.sleep(1.5)
+    seen = run.now() - 0.5                            # evidence that ends well before the freeze below
+    run.inject("bench_pause", pause_s=0.3)
+    run.sleep(0.5)
+    t, v = run.view.series("VehicleSpeed", 0.0, seen)
+    run.expect(v.max() >= 50.0, f"REQ-FUN-1: {v.max():.1f} km/h by {seen:.2f} s (50 required: fails on purpose)",
+               seen_by=seen)
 """
 
 
@@ -63,7 +75,8 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     attempt. Where that breaks the requirement (the HCU rightly reacts to its silent peers), the
     verdict is an error of the bench after the configured attempts, never a failure of our HCU,
     with the overrun in the message and the JUnit report; where the HCU passes all the same, the
-    pass stands and the stall is recorded."""
+    pass stands and the stall is recorded; where the failure was on the bus before the stall began
+    (`run.expect(..., seen_by=)`), it stands too, as a failure, with the stall recorded."""
     tests = tmp_path / "test_bench_stall.py"
     tests.write_text(BENCH_STALL_TESTS)
     proc, junit, _ = run_harness(tmp_path, str(tests), None, extra=two_attempts(tmp_path))
@@ -85,6 +98,12 @@ def test_a_bench_stall_is_an_error_of_the_bench_not_a_failure_of_the_hcu(tmp_pat
     # overran (the host can add such an attempt before the pass; each is listed in bench_overruns)
     re_run = properties["bench_overruns"].split(" | ") if properties.get("bench_overruns") else []
     assert properties.get("attempts") == str(1 + len(re_run)), properties
+    # a failure already on the bus when the bench froze stands: the freeze could not have caused it
+    before = cases["test_a_failure_on_the_bus_before_the_bench_freezes"]
+    failures = [f.get("message", "") for f in before.iter("failure")]
+    assert failures and "fails on purpose" in failures[0] and not list(before.iter("error")), output[-3000:]
+    properties = {p.get("name"): p.get("value") for p in before.iter("property")}
+    assert "overran by" in properties.get("bench_overrun_after_evidence", ""), properties
 
 
 FALLBACK_TESTS = """

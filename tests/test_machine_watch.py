@@ -172,7 +172,9 @@ def test_a_probe_that_could_not_run_for_50_ms_reports_a_freeze_of_that_length(tm
     long = [e for e in seen if e[2] >= 40.0]
     assert len(long) == 1 and long[0][2] < 200.0, seen
     assert so_far == long                          # seen while the probes ran, as the harness reads them
-    assert long[0][1] - long[0][0] == pytest.approx(long[0][2] / 1e3, abs=1e-3)
+    # the episode begins at the wake before the freeze: up to one probe period before the wake was due
+    from isg_hil.realtime.freeze import PERIOD_S
+    assert long[0][2] / 1e3 - 1e-3 <= long[0][1] - long[0][0] <= long[0][2] / 1e3 + PERIOD_S + 1e-3, long
     assert not list(tmp_path.glob("freeze-*.json"))                 # read and removed
 
 

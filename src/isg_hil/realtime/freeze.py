@@ -52,11 +52,11 @@ def permitted() -> bool:
 
 def probe(cpu: int, min_ms: float, stop, seen=lambda episode: None) -> list[list[float]] | None:
     """Wake every PERIOD_S on `cpu` until `stop()`; the wakes `min_ms` or more late, as
-    [wall when due, wall at the wake, ms late], each also handed to `seen` when it is measured. None
+    [wall at the wake before (the freeze began after it), wall at the wake, ms late], each also handed to `seen` when it is measured. None
     if the probe cost more than MAX_CPU_SHARE of its CPU over a second (then it stopped at once: at
     SCHED_FIFO 99 it would take the CPU)."""
     episodes = []
-    due = time.monotonic() + PERIOD_S
+    due, last_wall = time.monotonic() + PERIOD_S, time.time()
     window_wall, window_cpu = time.monotonic(), time.thread_time()
     while not stop():
         if time.monotonic() - window_wall >= 1.0:
@@ -69,8 +69,9 @@ def probe(cpu: int, min_ms: float, stop, seen=lambda episode: None) -> list[list
         now, wall = time.monotonic(), time.time()
         late = now - due
         if late * 1e3 >= min_ms:
-            episodes.append([round(wall - late, 6), round(wall, 6), round(late * 1e3, 3)])
+            episodes.append([round(last_wall, 6), round(wall, 6), round(late * 1e3, 3)])
             seen(episodes[-1])
+        last_wall = wall
         due = max(due + PERIOD_S, now + 0.5 * PERIOD_S)      # a freeze is measured once, not caught up
     return episodes
 

@@ -126,7 +126,7 @@ class RunQueueWatch:
     def _run(self) -> None:
         fds = self._open(descendants(self.pid, self.proc))
         next_scan = time.monotonic() + self.rescan_s
-        last = self._read(fds)
+        last, last_wall = self._read(fds), time.time()
         episode = None                                     # [wall_from, wall_to, wait_ms]
         try:
             while not self._stop.wait(self.period_s):
@@ -138,15 +138,15 @@ class RunQueueWatch:
                 wall = time.time()
                 self.samples += 1
                 worst_ms = max((wait - last[key] for key, wait in now.items() if key in last), default=0) / 1e6
-                last = now
                 if worst_ms >= self.min_wait_ms:
-                    if episode is None:
-                        episode = [wall - self.period_s, wall, 0.0]
+                    if episode is None:                    # it began after the sample before, however late this one is
+                        episode = [last_wall, wall, 0.0]
                     episode[1] = wall
                     episode[2] += worst_ms
                 elif episode is not None:
                     self._keep(episode)
                     episode = None
+                last, last_wall = now, wall
                 if not now:                                   # the process tree has ended
                     break
         finally:

@@ -19,7 +19,7 @@ import operator
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import can
 import numpy as np
@@ -45,9 +45,16 @@ class PeriodCheck:
     median_ms: float | None
     p99_ms: float | None
     max_ms: float | None
+    times: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)    # the frames' simulated s
 
     def within(self, tolerance: float) -> bool:
         return self.median_ms is not None and abs(self.median_ms / self.cycle_ms - 1.0) <= tolerance
+
+    def first_gap_seen(self, limit_ms: float) -> float | None:
+        """The simulated instant at which the first gap of `limit_ms` or more had lasted that long (the
+        frame before it plus `limit_ms`): by then the gap was on the bus. None: no such gap."""
+        gaps = np.nonzero(np.diff(self.times) * 1000.0 >= limit_ms)[0]
+        return float(self.times[gaps[0]]) + limit_ms / 1000.0 if gaps.size else None
 
     def __str__(self) -> str:
         if self.median_ms is None:
@@ -93,6 +100,7 @@ class BusView(can.Listener):
         self.unknown_frames = 0
         self.t0_wall: float | None = None    # wall time of simulated t = 0
         self.latest_wall = -np.inf           # send time of the newest frame received
+        self.read_until = -np.inf            # the latest simulated instant a query has looked at
         self.lock = threading.Condition()
         self.notifier = can.Notifier(bus, [self], timeout=0.05) if bus is not None else None
 
@@ -120,6 +128,11 @@ class BusView(can.Listener):
 
     def now(self) -> float:
         return self.sim(time.time())
+
+    def _reading(self, t_to: float = np.inf) -> None:
+        """A query looks at the bus up to `t_to` (at most up to now): how far a verdict's evidence
+        reaches, which decides whether a later stall of the bench could have caused a failure."""
+        self.read_until = max(self.read_until, min(t_to, self.now()))
 
     def wait_until_seen(self, wall: float, timeout_s: float) -> bool:
         """Block until a frame sent at or after wall-clock instant `wall` has been received, or
@@ -149,6 +162,7 @@ class BusView(can.Listener):
 
     def latest(self, signal: str, valid_only: bool = True):
         """The last value of `signal` (from a frame that passed the E2E checks, by default)."""
+        self._reading()
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
@@ -161,6 +175,7 @@ class BusView(can.Listener):
     def series(self, signal: str, t_from: float = -np.inf, t_to: float = np.inf,
                valid_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(times, values) of `signal` in [t_from, t_to] of simulated time."""
+        self._reading(t_to)
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
@@ -176,6 +191,7 @@ class BusView(can.Listener):
 
     def table(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict[str, np.ndarray]:
         """All signals of the valid frames of `message` in [t_from, t_to], aligned: {"t": ..., name: ...}."""
+        self._reading(t_to)
         track = self.by_name[message]
         with self.lock:
             track.decode_pending()
@@ -199,6 +215,7 @@ class BusView(can.Listener):
 
     def frames(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict:
         """Counts of the frames of `message` in the window: total and valid (E2E), and their times."""
+        self._reading(t_to)
         track = self.by_name[message]
         with self.lock:
             track.decode_pending()
@@ -210,6 +227,7 @@ class BusView(can.Listener):
 
     def supervision(self, message: str) -> MessageSupervisor:
         """The receive-side E2E bookkeeping of `message` since the view started."""
+        self._reading()
         return self._decoded(self.by_name[message]).supervisor
 
     def period(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> PeriodCheck:
@@ -218,9 +236,10 @@ class BusView(can.Listener):
         cycle_ms = track.codec.cycle_s * 1000.0
         if t.size < 2:
             return PeriodCheck(message, cycle_ms, int(t.size), None, None, None)
-        periods = np.diff(np.sort(t)) * 1000.0
+        t = np.sort(t)
+        periods = np.diff(t) * 1000.0
         return PeriodCheck(message, cycle_ms, int(t.size), float(np.median(periods)),
-                           float(np.percentile(periods, 99)), float(periods.max()))
+                           float(np.percentile(periods, 99)), float(periods.max()), t)
 
     def wait_for(self, signal: str, condition: Callable[[float], bool] | None = None, *, above: float | None = None,
                  below: float | None = None, equal: float | None = None, tol: float = 0.0,
@@ -252,10 +271,12 @@ class BusView(can.Listener):
                         continue
                     last = values[i]
                     if all(test(last) for _, test in tests):
+                        self._reading()
                         return self.sim(track.wall[k]), last
                 start = len(track.values)
                 left = deadline - time.monotonic()
                 if left <= 0:
+                    self._reading()
                     what = " and ".join(text for text, _ in tests)
                     raise ConditionTimeout(f"{signal} {what} not seen within {timeout:g} s "
                                            f"(last valid value: {last if last is not None else 'none'})")

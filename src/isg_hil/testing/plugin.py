@@ -283,6 +283,7 @@ class BenchRun:
         self.restarts = 0
         self.summary: dict | None = None
         self.slow: str | None = None         # why the bench could not observe in time (`too_slow`)
+        self.broken_by: float | None = None  # when an `expect` failed: the instant its evidence ends
 
     def restart_hcu(self, kill: bool = True) -> float:
         """Stop the HCU under test (SIGKILL: nothing flushed; else SIGTERM) and start it again; the
@@ -321,18 +322,22 @@ class BenchRun:
         the view that ends here is then complete)."""
         wall = time.time()
         self.view.wait_until_seen(wall, CATCH_UP_S)
+        self.view._reading()
         return self.process.sim_time(wall)
 
     def sleep(self, seconds: float) -> None:
         """Let `seconds` of simulated time pass."""
         self.process.sleep(seconds)
+        self.view._reading()
 
     def inject(self, kind: str, message: str | None = None, **params):
         """Switch a fault on (see `isg_hil.shell.faults`); returns its handle (`.on_s`)."""
+        self.view._reading()
         return self.process.inject(Fault(kind, message, **params))
 
     def clear(self, handle):
         """Switch a fault off; the handle gets `.off_s` and `.frames_affected`."""
+        self.view._reading()
         return self.process.clear(handle)
 
     @contextmanager
@@ -343,6 +348,22 @@ class BenchRun:
         finally:
             if not self.process.finished:
                 self.clear(handle)
+
+    def expect(self, ok, message: str, seen_by: float) -> None:
+        """An assertion of the requirement whose failure is on the bus by simulated instant `seen_by`
+        (a launch that had not reached its speed by the time required, the first gap as long as the
+        receivers' timeout): a bench stall or an HCU starvation that began after that instant cannot
+        have caused the failure and does not void it. A plain `assert` counts everything the test
+        has read up to its failure as evidence."""
+        if not ok:
+            self.broken_by = seen_by
+            raise AssertionError(message)
+
+    def evidence_until(self) -> float:
+        """The latest simulated instant the evidence of a failure can rest on: the failed `expect`'s
+        instant, or the latest one the test looked at (its queries of the view, `now`, `sleep`,
+        faults, the summary: all of the scenario)."""
+        return self.broken_by if self.broken_by is not None else self.view.read_until
 
     def require(self, condition, what: str) -> None:
         """A precondition of the test: if it does not hold, the verdict is inconclusive, not failed."""
@@ -359,7 +380,7 @@ class BenchRun:
         """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
         self.summary = self.process.wait_done(self.duration_s / self.process.time_scale + 60.0)
         self.view.wait_until_seen(time.time(), CATCH_UP_S)    # the HCU still sends: the view catches up
-        return self.summary
+        return _Evidence(self.summary or {}, lambda: self.view._reading(self.duration_s))
 
     def stop(self) -> dict | None:
         if self.summary is None:
@@ -384,6 +405,23 @@ class BenchRun:
         from isg_hil.realtime.schedstat import in_simulated_time
 
         return in_simulated_time(episodes, self.process.started_wall, self.process.time_scale, self.duration_s)
+
+
+class _Evidence(dict):
+    """The bench's summary as a test reads it: what the test takes from it is evidence of the whole
+    scenario (`read` is called at each look)."""
+
+    def __init__(self, summary: dict, read):
+        super().__init__(summary)
+        self._read = read
+
+    def __getitem__(self, key):
+        self._read()
+        return super().__getitem__(key)
+
+    def get(self, key, default=None):
+        self._read()
+        return super().get(key, default)
 
 
 class HarnessBench:
@@ -689,6 +727,31 @@ def pytest_runtest_protocol(item, nextitem):
     return True
 
 
+def _void(harness: HarnessBench, config, evidence: dict[int, float] | None) -> str | None:
+    """What voids a failed verdict of this test, as one line, or None: a bench overrun, the HCU
+    starved of its CPU, a bench too slow to observe. `evidence`: per run (by id), the simulated
+    instant its evidence ends (`BenchRun.evidence_until`); a stall that began more than the stall
+    limit after it is left out, it came after the failure was on the bus. None: all stalls count."""
+    limits = _bench_limits(config)
+    scale, relay, cycle_s = harness.time_scale, harness.hil.relay_watch, harness.hil.hcu_cycle_s
+    margin_s = limits["max_stall_hcu_cycles"] * cycle_s      # simulated s: a frame late by the limit
+
+    def before(run, episodes):
+        if evidence is None:
+            return episodes
+        return [e for e in episodes if e[0] <= evidence[id(run)] + margin_s]
+
+    stalls = [(r.scenario, {"bus": {"bench_stalls": before(r, (r.stop() or {}).get("bus", {}).get("bench_stalls", []))}})
+              for r in harness.runs]
+    return (bench_overrun(stalls, scale, limits["max_stall_hcu_cycles"], cycle_s,
+                          relay_waits=[(r.scenario, before(r, r.relay_waits(relay))) for r in harness.runs],
+                          machine_freezes=[(r.scenario, before(r, r.machine_freezes(harness.hil.freezes)))
+                                           for r in harness.runs])
+            or hcu_starved([(r.scenario, before(r, r.hcu_waits())) for r in harness.runs], scale,
+                           limits["max_hcu_wait_hcu_cycles"], cycle_s)
+            or next((r.slow for r in harness.runs if r.slow), None))
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     outcome = yield
@@ -700,19 +763,18 @@ def pytest_runtest_makereport(item, call):
     harness = item.stash.get(BENCH_KEY, None)
     if harness is None:
         return
-    limits = _bench_limits(item.config)
-    scale = harness.time_scale
-    relay = harness.hil.relay_watch
-    cycle_s = harness.hil.hcu_cycle_s
-    overrun = (bench_overrun([(r.scenario, r.stop()) for r in harness.runs], scale, limits["max_stall_hcu_cycles"],
-                             cycle_s, relay_waits=[(r.scenario, r.relay_waits(relay)) for r in harness.runs],
-                             machine_freezes=[(r.scenario, r.machine_freezes(harness.hil.freezes)) for r in harness.runs])
-               or hcu_starved([(r.scenario, r.hcu_waits()) for r in harness.runs], scale,
-                              limits["max_hcu_wait_hcu_cycles"], cycle_s)
-               or next((r.slow for r in harness.runs if r.slow), None))
+    overrun = _void(harness, item.config, None)
     if overrun is not None and report.failed:
-        report.isg_hil_overrun = overrun            # the protocol above runs the test again
-        verdict.overrun = overrun
+        evidence = None if "uds" in item.fixturenames else {id(r): r.evidence_until() for r in harness.runs}
+        overrun_in_evidence = _void(harness, item.config, evidence) if evidence is not None else overrun
+        if overrun_in_evidence is None:
+            # the failure was on the bus before the stall began: it stands, the stall is recorded
+            seen = ", ".join(f"{r.scenario} by t = {evidence[id(r)]:.2f} s" for r in harness.runs)
+            item.user_properties.append(("bench_overrun_after_evidence", overrun))
+            report.sections.append(("isg-hil", f"the failure was on the bus ({seen}) before the bench stall: {overrun}"))
+        else:
+            report.isg_hil_overrun = overrun_in_evidence    # the protocol above runs the test again
+            verdict.overrun = overrun_in_evidence
     elif overrun is not None:
         item.user_properties.append(("bench_overrun_passed", overrun))
     marker = item.get_closest_marker("requirement")
