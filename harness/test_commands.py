@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from isg_hil.signals import EngineMode, IsgMode
-from isg_hil.testing.checks import envelope
+from isg_hil.testing.checks import envelope, first_time
 
 COMMANDS = ("HCU_EmsCommand", "HCU_McuCommand", "HCU_TcuCommand", "HCU_BmsCommand")
 
@@ -33,9 +33,14 @@ def test_command_frames_carry_valid_crcs_and_counters(bench):
     summary = run.wait_done()
     for message in COMMANDS:
         sup = run.view.supervision(message)
-        assert sup.crc_errors == 0, f"REQ-COM-2: {message}: {sup.crc_errors} frames with a wrong CRC"
-        assert sup.counter_errors == 0, f"REQ-COM-2: {message}: {sup.counter_errors} frames with a repeated counter"
-        assert sup.length_errors == 0, f"REQ-COM-2: {message}: {sup.length_errors} frames of the wrong length"
+        frames = run.view.frames(message)
+        first_bad = first_time(frames["times"], ~frames["valid"])      # the first frame the view rejected
+        run.expect(sup.crc_errors == 0, f"REQ-COM-2: {message}: {sup.crc_errors} frames with a wrong CRC",
+                   seen_by=first_bad)
+        run.expect(sup.counter_errors == 0, f"REQ-COM-2: {message}: {sup.counter_errors} frames with a repeated counter",
+                   seen_by=first_bad)
+        run.expect(sup.length_errors == 0, f"REQ-COM-2: {message}: {sup.length_errors} frames of the wrong length",
+                   seen_by=first_bad)
     assert summary["bus"]["e2e_errors"] == 0, (
         f"REQ-COM-2: the plant-side ECUs counted {summary['bus']['e2e_errors']} E2E errors")
 

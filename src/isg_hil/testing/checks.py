@@ -20,7 +20,7 @@ class Requirements(dict):
 
 def value_at(view: BusView, signal: str, times: np.ndarray) -> np.ndarray:
     """The latest valid value of `signal` at each of `times` (NaN before its first frame)."""
-    t, v = view.series(signal)
+    t, v = view.series(signal, t_to=times.max() if times.size else -np.inf)     # read no further than needed
     idx = np.searchsorted(t, times, side="right") - 1
     out = np.where(idx >= 0, v[np.clip(idx, 0, None)] if v.size else np.nan, np.nan)
     return out.astype(float)
@@ -29,7 +29,7 @@ def value_at(view: BusView, signal: str, times: np.ndarray) -> np.ndarray:
 def envelope(view: BusView, signal: str, times: np.ndarray, age_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(min, max) of `signal` over the window [t - age_s, t] before each of `times`, the latest
     value before the window included (the value that was in force at its start)."""
-    t, v = view.series(signal)
+    t, v = view.series(signal, t_to=times.max() if times.size else -np.inf)
     lo, hi = np.full(times.shape, np.nan), np.full(times.shape, np.nan)
     if not v.size:
         return lo, hi
