@@ -9,11 +9,13 @@ as long as the receivers' timeout) stands. These tests drive the rule with fake 
 import time
 from types import SimpleNamespace
 
+import can
 import numpy as np
 import pytest
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.testing.busview import BusView, PeriodCheck
+from isg_hil.testing.checks import value_at
 from isg_hil.testing.plugin import HCU_STARVED, LIMITS_KEY, BenchRun, _Evidence, _void
 
 LIMITS = {"max_stall_hcu_cycles": 2.0, "max_hcu_wait_hcu_cycles": 2.0, "attempts": 3}
@@ -35,10 +37,13 @@ class FakeRun(SimpleNamespace):
     def hcu_waits(self):
         return self.waits
 
+    def bench_hurt(self, late_ms, gap_ms):
+        return self.hurt
+
 
 def harness(**episodes):
     run = FakeRun(scenario="launch_from_standstill", slow=None, **{
-        "stalls": [], "relay": [], "freezes": [], "waits": [], **episodes})
+        "stalls": [], "relay": [], "freezes": [], "waits": [], "hurt": [[0.0, 100.0, 0.0]], **episodes})
     hil = SimpleNamespace(relay_watch=None, freezes=None, hcu_cycle_s=0.01)
     return SimpleNamespace(time_scale=1.0, hil=hil, runs=[run]), run
 
@@ -65,6 +70,38 @@ def test_the_starvation_that_made_the_first_gap_names_the_error_not_a_later_free
 def test_stalls_below_the_limit_never_void():
     bench, run = harness(freezes=[[1.0, 1.01, 9.0]], waits=[[2.0, 2.01, 5.0]])
     assert _void(bench, CONFIG, None) is None
+
+
+def test_a_host_freeze_counts_only_where_it_met_the_bench():
+    freeze = [[5.0, 5.03, 30.0]]
+    bench, run = harness(freezes=freeze, hurt=[])              # no late frame, no pause of the HCU's frames
+    assert _void(bench, CONFIG, None) is None
+    bench, run = harness(freezes=freeze, hurt=[[5.04, 5.06, 3.0]])     # frames late right after it
+    assert "the host took it" in _void(bench, CONFIG, None)
+    bench, run = harness(freezes=freeze, hurt=[[4.98, 5.01, 40.0]])    # the HCU's gap across it
+    assert "the host took it" in _void(bench, CONFIG, None)
+    bench, run = harness(freezes=freeze, hurt=[[6.0, 6.1, 40.0]])      # a gap a second later: not this freeze
+    assert _void(bench, CONFIG, None) is None
+
+
+def test_the_view_keeps_late_deliveries_and_the_hcu_s_gaps_without_reading_them_as_evidence():
+    contract = BusContract()
+    view = BusView(None, contract)
+    view.t0_wall = time.time() - 10.0
+    ems = contract.commands[0]
+    t0 = view.t0_wall
+    for k, t in enumerate([1.00, 1.01, 1.02, 1.06, 1.07]):        # a 40 ms gap after 1.02 s
+        view.on_message_received(can.Message(timestamp=t0 + t, arbitration_id=ems.frame_id, data=bytes(ems.length)))
+    assert view.command_gaps(30.0) == [[pytest.approx(1.02), pytest.approx(1.06), pytest.approx(40.0)]]
+    view = BusView(None, contract)
+    view.t0_wall = time.time() - 10.0
+    for late_s in (0.0, 0.030, 0.021, 0.0):                        # the relay held two frames
+        view.on_message_received(can.Message(timestamp=time.time() - late_s, arbitration_id=ems.frame_id,
+                                             data=bytes(ems.length)))
+    (held,) = view.deliveries_late_by(20.0)
+    assert held[2] == pytest.approx(30.0, abs=5.0) and held[1] - held[0] == pytest.approx(0.030, abs=0.005)
+    assert view.deliveries_late_by(40.0) == []
+    assert view.read_until == -np.inf
 
 
 def fake_bench_run(read_until: float) -> BenchRun:
@@ -101,6 +138,8 @@ def test_the_view_counts_each_query_up_to_its_window_end_and_never_past_now():
     view.series("VehicleSpeed", 6.0, 12.0)
     view.period("HCU_EmsCommand", 1.0, 2.0)
     assert view.read_until == 12.0
+    value_at(view, "EngineSpeed", np.array([13.0, 14.5]))          # the value in force at each instant
+    assert view.read_until == 14.5
 
 
 def test_the_first_gap_is_on_the_bus_once_it_has_lasted_the_limit():

@@ -29,6 +29,7 @@ from isg_hil.bus.supervision import MessageSupervisor
 
 
 CATCH_UP_S = 3.0        # at most this long a query waits for the view to catch up with the bus
+LATE_DELIVERY_MS = 1.0  # frames received this late (wall ms) are kept as late deliveries
 
 
 class ConditionTimeout(AssertionError):
@@ -101,6 +102,8 @@ class BusView(can.Listener):
         self.t0_wall: float | None = None    # wall time of simulated t = 0
         self.latest_wall = -np.inf           # send time of the newest frame received
         self.read_until = -np.inf            # the latest simulated instant a query has looked at
+        self.late = LATE_DELIVERY_MS         # a frame received this many ms after it was sent is late ...
+        self.late_deliveries: list[list[float]] = []     # ... [sent, received (wall s), worst ms] per stretch
         self.lock = threading.Condition()
         self.notifier = can.Notifier(bus, [self], timeout=0.05) if bus is not None else None
 
@@ -112,10 +115,22 @@ class BusView(can.Listener):
                 with self.lock:
                     self.unknown_frames += 1
             return
+        received = time.time()
         with self.lock:
             track.pending.append((msg.timestamp, bytes(msg.data)))
             self.latest_wall = max(self.latest_wall, msg.timestamp)
+            late_ms = (received - msg.timestamp) * 1e3
+            if late_ms >= self.late:
+                self._late_delivery(msg.timestamp, received, late_ms)
             self.lock.notify_all()
+
+    def _late_delivery(self, sent: float, received: float, late_ms: float) -> None:
+        """Late frames sent before the stretch so far was received belong to it (the holder of the lock)."""
+        last = self.late_deliveries[-1] if self.late_deliveries else None
+        if last is not None and sent <= last[1]:
+            last[1], last[2] = max(last[1], received), max(last[2], late_ms)
+        else:
+            self.late_deliveries.append([sent, received, late_ms])
 
     def close(self) -> None:
         if self.notifier is not None:
@@ -147,6 +162,26 @@ class BusView(can.Listener):
                     return False
                 self.lock.wait(left)
         return True
+
+    # --- how the bench fared (for the verdict, not evidence: these do not count as reading) ------
+    def deliveries_late_by(self, limit_ms: float) -> list[list[float]]:
+        """The stretches in which frames reached this view `limit_ms` (wall) or more after they were
+        sent, as [t_from, t_to, worst ms] in simulated s: the relay, or the view itself, stalled."""
+        with self.lock:
+            return [[self.sim(a), self.sim(b), ms] for a, b, ms in self.late_deliveries if ms >= limit_ms]
+
+    def command_gaps(self, min_ms: float) -> list[list[float]]:
+        """The gaps of `min_ms` (simulated) or more between consecutive frames of each command
+        message, as [t_from, t_to, ms]: the HCU under test did not send."""
+        gaps = []
+        for codec in self.contract.commands:
+            track = self.by_name[codec.name]
+            with self.lock:
+                wall = track.wall + [w for w, _ in track.pending]
+            t = np.sort((np.array(wall) - (self.t0_wall or 0.0)) * self.time_scale)
+            for i in np.nonzero(np.diff(t) * 1e3 >= min_ms)[0]:
+                gaps.append([float(t[i]), float(t[i + 1]), float((t[i + 1] - t[i]) * 1e3)])
+        return gaps
 
     # --- queries ----------------------------------------------------------------------------
     def _track_of(self, signal: str) -> _Track:

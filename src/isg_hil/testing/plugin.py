@@ -349,12 +349,12 @@ class BenchRun:
             if not self.process.finished:
                 self.clear(handle)
 
-    def expect(self, ok, message: str, seen_by: float) -> None:
+    def expect(self, ok, message: str, seen_by: float | None) -> None:
         """An assertion of the requirement whose failure is on the bus by simulated instant `seen_by`
         (a launch that had not reached its speed by the time required, the first gap as long as the
         receivers' timeout): a bench stall or an HCU starvation that began after that instant cannot
-        have caused the failure and does not void it. A plain `assert` counts everything the test
-        has read up to its failure as evidence."""
+        have caused the failure and does not void it. A plain `assert`, or `seen_by` None (not
+        known), counts everything the test has read up to its failure as evidence."""
         if not ok:
             self.broken_by = seen_by
             raise AssertionError(message)
@@ -400,6 +400,11 @@ class BenchRun:
     def machine_freezes(self, probes) -> list[list[float]]:
         """The machine's freezes during the scenario (`realtime.freeze`), as the waits above."""
         return self._during(probes.seen() if probes is not None else [])
+
+    def bench_hurt(self, late_ms: float, gap_ms: float) -> list[list[float]]:
+        """Where the bench was seen held up, [t_from, t_to, ms] in simulated s: frames that reached the
+        view `late_ms` (wall) after they were sent, gaps of `gap_ms` (simulated) in the HCU's frames."""
+        return self.view.deliveries_late_by(late_ms) + self.view.command_gaps(gap_ms)
 
     def _during(self, episodes) -> list[list[float]]:
         from isg_hil.realtime.schedstat import in_simulated_time
@@ -728,8 +733,9 @@ def pytest_runtest_protocol(item, nextitem):
 
 
 def _void(harness: HarnessBench, config, evidence: dict[int, float] | None) -> str | None:
-    """What voids a failed verdict of this test, as one line, or None: a bench overrun, the HCU
-    starved of its CPU, a bench too slow to observe. `evidence`: per run (by id), the simulated
+    """What voids a failed verdict of this test, as one line, or None: a bench overrun (a plant
+    step late, the relay waiting for a CPU, a freeze of a CPU that met the bench), the HCU starved
+    of its CPU, a bench too slow to observe. `evidence`: per run (by id), the simulated
     instant its evidence ends (`BenchRun.evidence_until`); a stall that began more than the stall
     limit after it is left out, it came after the failure was on the bus. None: all stalls count."""
     limits = _bench_limits(config)
@@ -741,11 +747,21 @@ def _void(harness: HarnessBench, config, evidence: dict[int, float] | None) -> s
             return episodes
         return [e for e in episodes if e[0] <= evidence[id(run)] + margin_s]
 
+    def met_the_bench(run, freezes):
+        # a freeze of a CPU on which no process of the bench had work leaves it on time: it counts
+        # where it met a plant step (the plant's own stalls count anyway), a frame in the relay (the
+        # view received frames late) or the HCU under test (a gap of a cycle plus the limit)
+        if not freezes:
+            return freezes
+        limit_ms = limits["max_stall_hcu_cycles"] * cycle_s / scale * 1e3
+        hurt = run.bench_hurt(limit_ms, (1.0 + limits["max_stall_hcu_cycles"]) * cycle_s * 1e3)
+        return [f for f in freezes if any(h[0] <= f[1] + margin_s and h[1] >= f[0] - margin_s for h in hurt)]
+
     stalls = [(r.scenario, {"bus": {"bench_stalls": before(r, (r.stop() or {}).get("bus", {}).get("bench_stalls", []))}})
               for r in harness.runs]
     return (bench_overrun(stalls, scale, limits["max_stall_hcu_cycles"], cycle_s,
                           relay_waits=[(r.scenario, before(r, r.relay_waits(relay))) for r in harness.runs],
-                          machine_freezes=[(r.scenario, before(r, r.machine_freezes(harness.hil.freezes)))
+                          machine_freezes=[(r.scenario, before(r, met_the_bench(r, r.machine_freezes(harness.hil.freezes))))
                                            for r in harness.runs])
             or hcu_starved([(r.scenario, before(r, r.hcu_waits())) for r in harness.runs], scale,
                            limits["max_hcu_wait_hcu_cycles"], cycle_s)
