@@ -205,14 +205,22 @@ PLAIN_SELECTION = ["harness/test_commands.py::test_command_periods_match_the_dbc
 @pytest.fixture(scope="module")
 def plain_hcu_runs(tmp_path_factory):
     """Two nested harness runs against the plain HCU through the socketcand endpoint, one after the
-    other (side by side, the plain HCU at normal priority shares two cores with two benches): the
-    driver told the HCU's description, and told ours. Each runs at the harness's CI scale and again
+    other: the driver told the HCU's description, and told ours. The plain HCU runs in the bench's
+    class where that is permitted (`--hcu-priority fifo:10`, as harness/README.md advises for an HCU
+    that is a normal process): as a normal task beside two benches it waited up to 144 ms for a CPU. Each runs at the harness's CI scale and again
     at each lower scale of FALLBACK_SCALES while it did not give the verdict its test needs
     (`not_judged`); a run not judged at 1x fails that test (`judged`)."""
+    from isg_hil.realtime.schedclass import SchedulingClassError, parse_scheduling_class
+
+    try:                                 # the bench's class where permitted: as a real HCU, a core of its own
+        parse_scheduling_class("fifo:10").check_permitted()
+        priority = ("--hcu-priority", "fifo:10")
+    except SchedulingClassError:
+        priority = ()
     done = {}
     for knowledge, selection, needs in (("described", PLAIN_SELECTION, "pass"), ("ours", PLAIN_SELECTION[2:], "failure")):
         spec = str(PLAIN.with_suffix(".toml")) if knowledge == "described" else "ours"
-        extra = ("--hcu-via", "socketcand", "--hcu-knowledge", spec)
+        extra = ("--hcu-via", "socketcand", "--hcu-knowledge", spec, *priority)
         for scale in [SCALE] + [s for s in FALLBACK_SCALES if float(s) < float(SCALE)]:
             where = tmp_path_factory.mktemp(f"plain-{knowledge}-{scale}x")
             proc, junit, _ = run_harness(where, selection, without_isg_hil(PLAIN), scale, extra)
