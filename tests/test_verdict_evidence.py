@@ -106,7 +106,7 @@ def test_the_view_keeps_late_deliveries_and_the_hcu_s_gaps_without_reading_them_
 
 def fake_bench_run(read_until: float) -> BenchRun:
     view = SimpleNamespace(read_until=read_until)
-    view._reading = lambda t_to=np.inf: setattr(view, "read_until", max(view.read_until, min(t_to, 30.0)))
+    view.read_to = lambda t_to=np.inf: setattr(view, "read_until", max(view.read_until, min(t_to, 30.0)))
     return BenchRun("launch_from_standstill", None, view, None, None)
 
 
@@ -122,7 +122,7 @@ def test_a_failed_expect_ends_the_evidence_at_its_instant_and_a_plain_assert_at_
 
 def test_what_a_test_takes_from_the_summary_is_evidence_of_the_whole_scenario():
     run = fake_bench_run(read_until=3.0)
-    summary = _Evidence({"engine_stalls": 0}, lambda: run.view._reading(25.0))
+    summary = _Evidence({"engine_stalls": 0}, lambda: run.view.read_to(25.0))
     assert run.evidence_until() == 3.0
     assert summary["engine_stalls"] == 0
     assert run.evidence_until() == 25.0

@@ -144,7 +144,7 @@ class BusView(can.Listener):
     def now(self) -> float:
         return self.sim(time.time())
 
-    def _reading(self, t_to: float = np.inf) -> None:
+    def read_to(self, t_to: float = np.inf) -> None:
         """A query looks at the bus up to `t_to` (at most up to now): how far a verdict's evidence
         reaches, which decides whether a later stall of the bench could have caused a failure."""
         self.read_until = max(self.read_until, min(t_to, self.now()))
@@ -197,7 +197,7 @@ class BusView(can.Listener):
 
     def latest(self, signal: str, valid_only: bool = True):
         """The last value of `signal` (from a frame that passed the E2E checks, by default)."""
-        self._reading()
+        self.read_to()
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
@@ -210,7 +210,7 @@ class BusView(can.Listener):
     def series(self, signal: str, t_from: float = -np.inf, t_to: float = np.inf,
                valid_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(times, values) of `signal` in [t_from, t_to] of simulated time."""
-        self._reading(t_to)
+        self.read_to(t_to)
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
@@ -226,7 +226,7 @@ class BusView(can.Listener):
 
     def table(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict[str, np.ndarray]:
         """All signals of the valid frames of `message` in [t_from, t_to], aligned: {"t": ..., name: ...}."""
-        self._reading(t_to)
+        self.read_to(t_to)
         track = self.by_name[message]
         with self.lock:
             track.decode_pending()
@@ -250,7 +250,7 @@ class BusView(can.Listener):
 
     def frames(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> dict:
         """Counts of the frames of `message` in the window: total and valid (E2E), and their times."""
-        self._reading(t_to)
+        self.read_to(t_to)
         track = self.by_name[message]
         with self.lock:
             track.decode_pending()
@@ -262,7 +262,7 @@ class BusView(can.Listener):
 
     def supervision(self, message: str) -> MessageSupervisor:
         """The receive-side E2E bookkeeping of `message` since the view started."""
-        self._reading()
+        self.read_to()
         return self._decoded(self.by_name[message]).supervisor
 
     def period(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> PeriodCheck:
@@ -306,12 +306,12 @@ class BusView(can.Listener):
                         continue
                     last = values[i]
                     if all(test(last) for _, test in tests):
-                        self._reading()
+                        self.read_to()
                         return self.sim(track.wall[k]), last
                 start = len(track.values)
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    self._reading()
+                    self.read_to()
                     what = " and ".join(text for text, _ in tests)
                     raise ConditionTimeout(f"{signal} {what} not seen within {timeout:g} s "
                                            f"(last valid value: {last if last is not None else 'none'})")

@@ -322,22 +322,22 @@ class BenchRun:
         the view that ends here is then complete)."""
         wall = time.time()
         self.view.wait_until_seen(wall, CATCH_UP_S)
-        self.view._reading()
+        self.view.read_to()
         return self.process.sim_time(wall)
 
     def sleep(self, seconds: float) -> None:
         """Let `seconds` of simulated time pass."""
         self.process.sleep(seconds)
-        self.view._reading()
+        self.view.read_to()
 
     def inject(self, kind: str, message: str | None = None, **params):
         """Switch a fault on (see `isg_hil.shell.faults`); returns its handle (`.on_s`)."""
-        self.view._reading()
+        self.view.read_to()
         return self.process.inject(Fault(kind, message, **params))
 
     def clear(self, handle):
         """Switch a fault off; the handle gets `.off_s` and `.frames_affected`."""
-        self.view._reading()
+        self.view.read_to()
         return self.process.clear(handle)
 
     @contextmanager
@@ -380,7 +380,7 @@ class BenchRun:
         """Wait for the scenario's end; the bench's summary (summary.json of the run)."""
         self.summary = self.process.wait_done(self.duration_s / self.process.time_scale + 60.0)
         self.view.wait_until_seen(time.time(), CATCH_UP_S)    # the HCU still sends: the view catches up
-        return _Evidence(self.summary or {}, lambda: self.view._reading(self.duration_s))
+        return _Evidence(self.summary or {}, lambda: self.view.read_to(self.duration_s))
 
     def stop(self) -> dict | None:
         if self.summary is None:
