@@ -39,6 +39,45 @@ def test_a_process_that_shares_its_cpu_waits_and_one_that_sleeps_does_not():
     assert all(a <= b for a, b, _ in shared.episodes)
 
 
+HOG = """import os, sys, time
+os.sched_setaffinity(0, {0})
+os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+began = time.time()
+while time.time() - began < 0.1:
+    pass
+print(began, flush=True)
+"""
+
+
+@needs_schedstat
+@pytest.mark.skipif(os.cpu_count() < 2 or not __import__("isg_hil.realtime.freeze", fromlist=["permitted"]).permitted(),
+                    reason="needs two CPUs and SCHED_FIFO")
+def test_a_wait_is_dated_from_no_later_than_its_start_though_the_kernel_counts_it_at_its_end():
+    """The kernel adds a run-queue wait to schedstat when the task gets its CPU back: a watch that
+    dated the wait from its sample before that dated it from its end, and a failure that began with
+    the wait then looked as if it came before it. A task waking every millisecond on CPU 0, a
+    real-time hog spinning there 100 ms: the episode begins no later than the hog did."""
+    waker = subprocess.Popen([sys.executable, "-c", "import os, time\nos.sched_setaffinity(0, {0})\n"
+                                                    "while True: time.sleep(0.001)"])
+    mine = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {1})                          # the watch thread: not on the hog's CPU
+    try:
+        time.sleep(0.3)
+        watch = RunQueueWatch(waker.pid, min_wait_ms=5.0).start()
+        time.sleep(0.2)
+        hog = subprocess.run([sys.executable, "-c", HOG], capture_output=True, text=True, timeout=30, check=True)
+        time.sleep(0.2)
+        watch.stop()
+    finally:
+        os.sched_setaffinity(0, mine)
+        waker.kill()
+        waker.wait()
+    began = float(hog.stdout.split()[0])
+    long = [e for e in watch.episodes if e[2] >= 50.0]
+    assert long, watch.episodes
+    assert long[0][0] <= began + 0.002 and long[0][1] >= began + 0.09, (began, watch.episodes)
+
+
 def test_memory_growth_is_measured_after_the_first_cycle():
     watch = MemoryWatch({"me": os.getpid()})
     watch.samples["me"] = [(100.0, 100 * 2**20), (101.0, 100 * 2**20), (102.0, 103 * 2**20), (103.0, 102 * 2**20)]

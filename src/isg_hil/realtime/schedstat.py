@@ -139,8 +139,10 @@ class RunQueueWatch:
                 self.samples += 1
                 worst_ms = max((wait - last[key] for key, wait in now.items() if key in last), default=0) / 1e6
                 if worst_ms >= self.min_wait_ms:
-                    if episode is None:                    # it began after the sample before, however late this one is
-                        episode = [last_wall, wall, 0.0]
+                    if episode is None:
+                        # the kernel adds a wait to run_delay when it ends (the task gets the CPU):
+                        # it ended after the sample before, so it began no earlier than its length before that
+                        episode = [last_wall - worst_ms / 1e3, wall, 0.0]
                     episode[1] = wall
                     episode[2] += worst_ms
                 elif episode is not None:
