@@ -52,9 +52,9 @@ def permitted() -> bool:
 
 def probe(cpu: int, min_ms: float, stop, seen=lambda episode: None) -> list[list[float]] | None:
     """Wake every PERIOD_S on `cpu` until `stop()`; the wakes `min_ms` or more late, as
-    [wall at the wake before (the freeze began after it), wall at the wake, ms late], each also handed to `seen` when it is measured. None
-    if the probe cost more than MAX_CPU_SHARE of its CPU over a second (then it stopped at once: at
-    SCHED_FIFO 99 it would take the CPU)."""
+    [wall at the wake before (the freeze began after it), wall at the wake, ms late], each also
+    handed to `seen` when it is measured. None if the probe cost more than MAX_CPU_SHARE of its CPU
+    over a second (then it stopped at once: at SCHED_FIFO 99 it would take the CPU)."""
     episodes = []
     due, last_wall = time.monotonic() + PERIOD_S, time.time()
     window_wall, window_cpu = time.monotonic(), time.thread_time()

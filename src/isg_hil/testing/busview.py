@@ -32,6 +32,11 @@ CATCH_UP_S = 3.0        # at most this long a query waits for the view to catch 
 LATE_DELIVERY_MS = 1.0  # frames received this late (wall ms) are kept as late deliveries
 
 
+def _gaps(times: np.ndarray, min_ms: float) -> np.ndarray:
+    """The indices i of sorted `times` (simulated s) after which a gap of `min_ms` or more follows."""
+    return np.nonzero(np.diff(times) * 1000.0 >= min_ms)[0]
+
+
 class ConditionTimeout(AssertionError):
     """A waited-for signal condition did not come true in time."""
 
@@ -54,7 +59,7 @@ class PeriodCheck:
     def first_gap_seen(self, limit_ms: float) -> float | None:
         """The simulated instant at which the first gap of `limit_ms` or more had lasted that long (the
         frame before it plus `limit_ms`): by then the gap was on the bus. None: no such gap."""
-        gaps = np.nonzero(np.diff(self.times) * 1000.0 >= limit_ms)[0]
+        gaps = _gaps(self.times, limit_ms)
         return float(self.times[gaps[0]]) + limit_ms / 1000.0 if gaps.size else None
 
     def __str__(self) -> str:
@@ -102,8 +107,7 @@ class BusView(can.Listener):
         self.t0_wall: float | None = None    # wall time of simulated t = 0
         self.latest_wall = -np.inf           # send time of the newest frame received
         self.read_until = -np.inf            # the latest simulated instant a query has looked at
-        self.late = LATE_DELIVERY_MS         # a frame received this many ms after it was sent is late ...
-        self.late_deliveries: list[list[float]] = []     # ... [sent, received (wall s), worst ms] per stretch
+        self.late_deliveries: list[list[float]] = []     # [sent, received (wall s), worst ms] per stretch
         self.lock = threading.Condition()
         self.notifier = can.Notifier(bus, [self], timeout=0.05) if bus is not None else None
 
@@ -120,7 +124,7 @@ class BusView(can.Listener):
             track.pending.append((msg.timestamp, bytes(msg.data)))
             self.latest_wall = max(self.latest_wall, msg.timestamp)
             late_ms = (received - msg.timestamp) * 1e3
-            if late_ms >= self.late:
+            if late_ms >= LATE_DELIVERY_MS:
                 self._late_delivery(msg.timestamp, received, late_ms)
             self.lock.notify_all()
 
@@ -179,7 +183,7 @@ class BusView(can.Listener):
             with self.lock:
                 wall = track.wall + [w for w, _ in track.pending]
             t = np.sort((np.array(wall) - (self.t0_wall or 0.0)) * self.time_scale)
-            for i in np.nonzero(np.diff(t) * 1e3 >= min_ms)[0]:
+            for i in _gaps(t, min_ms):
                 gaps.append([float(t[i]), float(t[i + 1]), float((t[i + 1] - t[i]) * 1e3)])
         return gaps
 

@@ -759,10 +759,10 @@ def _void(harness: HarnessBench, config, evidence: dict[int, float] | None) -> s
 
     stalls = [(r.scenario, {"bus": {"bench_stalls": before(r, (r.stop() or {}).get("bus", {}).get("bench_stalls", []))}})
               for r in harness.runs]
+    freezes = [(r.scenario, before(r, met_the_bench(r, r.machine_freezes(harness.hil.freezes)))) for r in harness.runs]
     return (bench_overrun(stalls, scale, limits["max_stall_hcu_cycles"], cycle_s,
                           relay_waits=[(r.scenario, before(r, r.relay_waits(relay))) for r in harness.runs],
-                          machine_freezes=[(r.scenario, before(r, met_the_bench(r, r.machine_freezes(harness.hil.freezes))))
-                                           for r in harness.runs])
+                          machine_freezes=freezes)
             or hcu_starved([(r.scenario, before(r, r.hcu_waits())) for r in harness.runs], scale,
                            limits["max_hcu_wait_hcu_cycles"], cycle_s)
             or next((r.slow for r in harness.runs if r.slow), None))
@@ -787,7 +787,8 @@ def pytest_runtest_makereport(item, call):
             # the failure was on the bus before the stall began: it stands, the stall is recorded
             seen = ", ".join(f"{r.scenario} by t = {evidence[id(r)]:.2f} s" for r in harness.runs)
             item.user_properties.append(("bench_overrun_after_evidence", overrun))
-            report.sections.append(("isg-hil", f"the failure was on the bus ({seen}) before the bench stall: {overrun}"))
+            report.sections.append(("isg-hil", f"the failure was on the bus ({seen}) before the bench stall: "
+                                               f"{overrun}"))
         else:
             report.isg_hil_overrun = overrun_in_evidence    # the protocol above runs the test again
             verdict.overrun = overrun_in_evidence
