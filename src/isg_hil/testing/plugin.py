@@ -65,8 +65,6 @@ from isg_hil.testing.busview import CATCH_UP_S
 from isg_hil.shell.faults import Fault
 
 RESULTS_KEY = pytest.StashKey[list]()
-# the time scale of a fallback round (`--fallback-time-scale`), set by the protocol while it runs
-FALLBACK_SCALE_KEY = pytest.StashKey[float]()
 LIMITS_KEY = pytest.StashKey[dict]()
 INCONCLUSIVE = "inconclusive: "
 # the learning driver's warm-up: the NEDC's first ECE-15 drives the pedal map's low and middle travel
@@ -496,6 +494,13 @@ class HarnessBench:
             run.stop()
         self.stack.close()
 
+    def restart(self, time_scale: float) -> None:
+        """Stop this attempt's benches and clear its files: the next attempt starts afresh at `time_scale`."""
+        self.close()
+        self.runs, self.stack, self.time_scale = [], ExitStack(), time_scale
+        if self.out.exists():
+            shutil.rmtree(self.out)
+
 
 def _shutdown(bus) -> None:
     try:
@@ -543,14 +548,13 @@ def bench(hil, request):
     out = _test_dir(Path(hil.option("harness_out")), request.node.nodeid)
     if out.exists():
         shutil.rmtree(out)
-    harness = HarnessBench(hil, out, request.config.stash.get(FALLBACK_SCALE_KEY, hil.time_scale))
+    harness = HarnessBench(hil, out, hil.time_scale)
     request.node.stash[BENCH_KEY] = harness
     started = time.monotonic()
     yield harness
     harness.close()
     verdict = _verdict(request.node)
     report, overrun = verdict.call_report, verdict.overrun
-    verdict.overrun = None
     reason = overrun or ""
     if overrun:
         outcome = "starved" if overrun.startswith(HCU_STARVED) else "overran"
@@ -565,13 +569,21 @@ def bench(hil, request):
     keep = outcome in ("failed", "overran", "starved", "error")
     traces = [str(r.trace) for r in harness.runs]
     marker = request.node.get_closest_marker("requirement")
-    verdict.result = {                     # the protocol below puts it on the teardown report
+    tried = max(1, verdict.attempts)
+    # JUnit takes a test's properties from its teardown report, made after this
+    request.node.user_properties.append(("attempts", tried))
+    if verdict.fell_back_to is not None:
+        request.node.user_properties.append(("fallback_time_scale", verdict.fell_back_to))
+    if verdict.overruns:
+        request.node.user_properties.append(("bench_overruns", " | ".join(verdict.overruns)))
+    verdict.result = {                     # makereport puts it on the teardown report
         "nodeid": request.node.nodeid,
         "test": request.node.name, "requirement": marker.args[0] if marker and marker.args else "",
         "text": marker.args[1] if marker and len(marker.args) > 1 else "",
         "scenarios": ", ".join(r.scenario for r in harness.runs),
         "outcome": outcome, "reason": reason, "seconds": time.monotonic() - started,
-        "traces": traces if keep else [], "knowledge": hil.knowledge_said}
+        "traces": traces if keep else [], "knowledge": hil.knowledge_said,
+        "attempts": tried, "fallback_time_scale": verdict.fell_back_to}
     if not keep and not hil.option("keep_traces") and out.exists():
         shutil.rmtree(out, ignore_errors=True)
 
@@ -581,10 +593,16 @@ BENCH_KEY = pytest.StashKey[HarnessBench]()
 
 @dataclass
 class Verdict:
-    """What the harness holds of one test (on `item.stash`): the call report of its last attempt, the
-    bench overrun or HCU starvation that voids it, and its row of the report."""
-    call_report: object = None
+    """What the harness holds of one test (on `item.stash`): its attempts, the overrun or HCU
+    starvation of each attempt that did not stand, the one that voids the last attempt (None: it
+    stands), the time scale of the fallback round if it came to one, what the report adds to a
+    failure, the call report, and the test's row of the report."""
+    attempts: int = 0
+    overruns: list = field(default_factory=list)
     overrun: str | None = None
+    fell_back_to: float | None = None
+    notes: list = field(default_factory=list)
+    call_report: object = None
     result: dict | None = None
 
 
@@ -677,59 +695,65 @@ def hcu_starved(waits, time_scale: float, max_wait_hcu_cycles: float, hcu_cycle_
             f"{time_scale:g}; --hcu-priority fifo:10 gives it the bench's class)")
 
 
-def _attempts(item, nextitem, attempts: int, overruns: list):
-    """Up to `attempts` runs of the test while its bench overran (each overrun appended to `overruns`):
-    the last attempt's reports and its overrun (None: a clean attempt)."""
-    from _pytest.runner import runtestprotocol
-
-    for _ in range(attempts):
-        item.user_properties.clear()                 # the properties of the attempt that stands
-        reports = runtestprotocol(item, nextitem=nextitem, log=False)
-        overrun = next((r.isg_hil_overrun for r in reports if getattr(r, "isg_hil_overrun", None)), None)
-        if overrun is None:
-            break
-        overruns.append(overrun)
-    return reports, overrun
-
-
 @pytest.hookimpl(tryfirst=True)
-def pytest_runtest_protocol(item, nextitem):
-    """Run a harness test again while its bench overran, up to `[bench] attempts` times, and as many
-    times again at `--fallback-time-scale` if none was clean."""
-    if "bench" not in getattr(item, "fixturenames", ()):
+def pytest_pyfunc_call(pyfuncitem):
+    """Call a harness test again while its bench could not judge it (`_judged`), each attempt on
+    benches started afresh, up to `[bench] attempts` times, and as many times again at
+    `--fallback-time-scale` if none stood. The attempt that stands is the test's outcome; if none
+    did, its failure stands with the overrun that voids it (the report calls it an error)."""
+    harness = pyfuncitem.stash.get(BENCH_KEY, None)
+    if harness is None:
         return None
+    import inspect
+
+    item, verdict = pyfuncitem, _verdict(pyfuncitem)
     attempts = max(1, _bench_limits(item.config)["attempts"])
-    item.ihook.pytest_runtest_logstart(nodeid=item.nodeid, location=item.location)
-    overruns = []
-    reports, overrun = _attempts(item, nextitem, attempts, overruns)
-    fallback, fell_back_to = item.config.getoption("fallback_time_scale"), None
-    if overrun is not None and fallback is not None and not item.config.getoption("hcu_external"):
-        item.config.stash[FALLBACK_SCALE_KEY] = fallback
-        try:
-            reports, overrun = _attempts(item, nextitem, attempts, overruns)
-        finally:
-            del item.config.stash[FALLBACK_SCALE_KEY]
-        fell_back_to = fallback
-    tried = len(overruns) + (overrun is None)
-    result = _verdict(item).result
-    for report in reports:
-        if report.when == "teardown":                # JUnit takes a test's properties from its teardown
-            report.user_properties.append(("attempts", tried))
-            if fell_back_to is not None:
-                report.user_properties.append(("fallback_time_scale", fell_back_to))
-            if overruns:
-                report.user_properties.append(("bench_overruns", " | ".join(overruns)))
-            if result is not None:
-                # an attribute of the report, so that pytest-xdist carries it to the controller
-                report.isg_hil_result = {**result, "attempts": tried, "fallback_time_scale": fell_back_to}
-        if overrun is not None and report.when == "call":
-            # every attempt overran: an error of the bench, not a failure of the HCU
-            report.outcome, report.when = "failed", "setup"
-            also = f", {attempts} more at {fell_back_to:g}x" if fell_back_to is not None else ""
-            report.longrepr = f"{overrun}; {attempts} attempt(s){also}, none clean"
-        item.ihook.pytest_runtest_logreport(report=report)
-    item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
-    return True
+    scales = [harness.time_scale]
+    fallback = item.config.getoption("fallback_time_scale")
+    if fallback is not None and not item.config.getoption("hcu_external"):
+        scales.append(fallback)
+    args = {name: item.funcargs[name] for name in inspect.signature(item.obj).parameters}
+    properties = list(item.user_properties)        # those of the setup; each attempt adds its own
+    for round_, scale in enumerate(scales):
+        for _ in range(attempts):
+            if verdict.attempts:
+                harness.restart(scale)
+            item.user_properties[:] = properties
+            verdict.attempts, verdict.notes = verdict.attempts + 1, []
+            verdict.fell_back_to = scale if round_ else None
+            try:
+                item.obj(**args)
+                failure = None
+            except (Exception, pytest.fail.Exception) as exc:
+                failure = exc
+            verdict.overrun = _judged(item, harness, failure is not None)
+            if verdict.overrun is None:
+                if failure is not None:
+                    raise failure
+                return True
+            verdict.overruns.append(verdict.overrun)
+    raise failure
+
+
+def _judged(item, harness: HarnessBench, failed: bool) -> str | None:
+    """What voids this attempt, as one line, or None: it stands. A failure is voided by a stall of
+    the bench that began before its evidence was on the bus (`_void`); a pass stands over a stall
+    (JUnit property `bench_overrun_passed`), a stall can only make the HCU look worse."""
+    overrun = _void(harness, item.config, None)
+    if overrun is None:
+        return None
+    if not failed:
+        item.user_properties.append(("bench_overrun_passed", overrun))
+        return None
+    if "uds" in item.fixturenames:               # the tester's answers are readings the view does not see
+        return overrun
+    evidence = {id(r): r.evidence_until() for r in harness.runs}
+    overrun_in_evidence = _void(harness, item.config, evidence)
+    if overrun_in_evidence is None:
+        seen = ", ".join(f"{r.scenario} by t = {evidence[id(r)]:.2f} s" for r in harness.runs)
+        item.user_properties.append(("bench_overrun_after_evidence", overrun))
+        _verdict(item).notes.append(f"the failure was on the bus ({seen}) before the bench stall: {overrun}")
+    return overrun_in_evidence
 
 
 def _void(harness: HarnessBench, config, evidence: dict[int, float] | None) -> str | None:
@@ -772,6 +796,10 @@ def _void(harness: HarnessBench, config, evidence: dict[int, float] | None) -> s
 def pytest_runtest_makereport(item, call):
     outcome = yield
     report = outcome.get_result()
+    verdict = item.stash.get(VERDICT_KEY, None)
+    if report.when == "teardown" and verdict is not None and verdict.result is not None:
+        # an attribute of the report, so that pytest-xdist carries it to the controller
+        report.isg_hil_result = verdict.result
     if report.when != "call":
         return
     verdict = _verdict(item)
@@ -779,21 +807,14 @@ def pytest_runtest_makereport(item, call):
     harness = item.stash.get(BENCH_KEY, None)
     if harness is None:
         return
-    overrun = _void(harness, item.config, None)
-    if overrun is not None and report.failed:
-        evidence = None if "uds" in item.fixturenames else {id(r): r.evidence_until() for r in harness.runs}
-        overrun_in_evidence = _void(harness, item.config, evidence) if evidence is not None else overrun
-        if overrun_in_evidence is None:
-            # the failure was on the bus before the stall began: it stands, the stall is recorded
-            seen = ", ".join(f"{r.scenario} by t = {evidence[id(r)]:.2f} s" for r in harness.runs)
-            item.user_properties.append(("bench_overrun_after_evidence", overrun))
-            report.sections.append(("isg-hil", f"the failure was on the bus ({seen}) before the bench stall: "
-                                               f"{overrun}"))
-        else:
-            report.isg_hil_overrun = overrun_in_evidence    # the protocol above runs the test again
-            verdict.overrun = overrun_in_evidence
-    elif overrun is not None:
-        item.user_properties.append(("bench_overrun_passed", overrun))
+    if verdict.overrun is not None and report.failed:
+        # every attempt overran: an error of the bench, not a failure of the HCU
+        attempts = max(1, _bench_limits(item.config)["attempts"])
+        also = f", {attempts} more at {verdict.fell_back_to:g}x" if verdict.fell_back_to is not None else ""
+        report.outcome, report.when = "failed", "setup"
+        report.longrepr = f"{verdict.overrun}; {attempts} attempt(s){also}, none clean"
+    for note in verdict.notes:
+        report.sections.append(("isg-hil", note))
     marker = item.get_closest_marker("requirement")
     if marker and marker.args:
         item.user_properties.append(("requirement", marker.args[0]))
