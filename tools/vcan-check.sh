@@ -16,6 +16,8 @@ fi
 OUT=runs/vcan-check
 rm -rf "$OUT"; mkdir -p "$OUT"
 SCALE=${VCAN_CHECK_TIME_SCALE:-0.25}   # 0.5 completed with 126 timeouts in 30 s; 0.25: none
+# NEDC 9-17 s: the end of the first idle, the launch to 15 km/h in 1st and the start of its cruise
+# (every message on the bus, the clutch engaging, the ISG charging), in 32 s of the guest's wall time
 # the HCU may take minutes to start in the guest: `import can` alone takes 25 s there once asammdf
 # (the mf4 extra) is installed, which python-can imports eagerly (6 s without); 120 s was overrun
 # The model core compiled here, for a generic x86-64 (NUMBA_CPU_NAME), into a cache under $OUT that the
@@ -29,7 +31,7 @@ set +e
 "$VM" sh -c "
   candump -L vcan0 > $OUT/candump.log 2>$OUT/candump.err &
   C=\$!
-  .venv/bin/python -m isg_hil.cli run --interface socketcan --channel vcan0 --cycle nedc --from 0 --to 16 \
+  .venv/bin/python -m isg_hil.cli run --interface socketcan --channel vcan0 --cycle nedc --from 9 --to 17 \
       --time-scale $SCALE --hcu-wait 300 --trace $OUT/trace.log --out $OUT --no-ui
   R=\$?
   sleep 0.5; kill \$C
