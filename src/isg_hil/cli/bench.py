@@ -26,8 +26,10 @@ from isg_hil.shell.plant import PlantProcess, RealtimeOptions
 from isg_hil.shell.run import bring_up_bus
 
 
-def plant_session(args, stack: ExitStack, port: int):
-    """Check every input, then bring up the bus and the trace; all are closed by `stack`."""
+def plant_session(args, stack: ExitStack, port: int, on_bus=None):
+    """Check every input, then bring up the bus and the trace; all are closed by `stack`. `on_bus(handle, out)`
+    is called as soon as the bus is up, before the plant loads its model (an HCU started there loads
+    its own meanwhile)."""
     contract = BusContract(args.dbc)
     cal, opts, cycle, out = prepare_run(args)
     cal = hcu_knowledge(cal, args.hcu_knowledge)
@@ -41,6 +43,8 @@ def plant_session(args, stack: ExitStack, port: int):
         stack.callback(plant_fmu.close)
     stop = StopFlag().install()
     handle = bring_up_bus(stack, args.interface, args.channel, port, getattr(args, "hcu_via", "embedded"))
+    if on_bus is not None:
+        on_bus(handle, out)
     bus = open_bus(handle.config)
     stack.callback(bus.shutdown)
     is_socketcan = handle.config["interface"] == "socketcan"

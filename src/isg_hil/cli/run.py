@@ -50,13 +50,19 @@ def run(args) -> int:
     from isg_hil.shell.run import HcuProcess, hcu_command, our_hcu_command
 
     with ExitStack() as stack:
-        # the well-known port when it is free, so that `isg-hil diag` and `isg-hil hcu` find this bus
-        plant, handle, out, stop = plant_session(args, stack, embedded_port() if port_is_free(embedded_port()) else 0)
         command = hcu_command(args.hcu_cmd, our_hcu_command(args.variant, args.regen, args.time_scale,
                                                             args.dbc, args.ecus, args.strategy))
-        env = {**handle.environment, "ISG_HIL_TIME_SCALE": repr(args.time_scale)}
-        hcu = HcuProcess(command, env, out / "hcu.log", args.hcu_priority)
-        stack.callback(hcu.stop)
+        started = []
+
+        def start_hcu(handle, out):               # as soon as the bus is up: the HCU starts while the plant loads
+            env = {**handle.environment, "ISG_HIL_TIME_SCALE": repr(args.time_scale)}
+            started.append(HcuProcess(command, env, out / "hcu.log", args.hcu_priority))
+            stack.callback(started[0].stop)
+
+        # the well-known port when it is free, so that `isg-hil diag` and `isg-hil hcu` find this bus
+        plant, handle, out, stop = plant_session(args, stack, embedded_port() if port_is_free(embedded_port()) else 0,
+                                                 start_hcu)
+        hcu = started[0]
         plant.hcu_pid = hcu.pid
         plant.watch = hcu.died
         plant.cpu = CpuClock({"hcu": hcu.pid, **({"relay": handle.relay_pid} if handle.relay_pid else {})})
