@@ -28,7 +28,7 @@ from isg_hil.diag.dtc import (CONFIRMED, FAILED_SINCE_CLEAR, INITIAL_STATUS, NOT
 from isg_hil.diag.ecu import DiagnosticServer
 from isg_hil.diag.memory_file import MemoryFile
 from isg_hil.diag.server import UdsServer
-from isg_hil.diag.tester import UdsTester
+from isg_hil.diag.tester import P2_TIMEOUT_S, UdsTester
 from isg_hil.shell.hcu import HcuNode
 
 CONTRACT = BusContract()
@@ -309,7 +309,10 @@ def bench(tmp_path):
 @pytest.mark.bus
 def test_tester_reads_dids_and_dtcs_through_isotp(bench):
     with bench.tester() as t:
+        assert t.answered_wall is None                   # nothing asked yet
+        asked = time.time()
         values = t.read(dids.VIN, dids.SOFTWARE_VERSION, dids.SOC, dids.DEGRADED, dids.STRATEGY)
+        assert asked <= t.answered_wall <= time.time()   # when its answer had come (the harness's evidence)
         assert values[dids.VIN] == SETTINGS.vin
         assert values[dids.SOFTWARE_VERSION].startswith("isg-hil")
         assert values[dids.DEGRADED] & dids.WAITING_FOR_PEERS
@@ -319,7 +322,9 @@ def test_tester_reads_dids_and_dtcs_through_isotp(bench):
         assert t.raw(b"\x22\x12\x34") == b"\x7f\x22\x31"
         assert t.raw(b"\x99") == b"\x7f\x99\x11"
         assert t.raw(b"\x22\xf1") == b"\x7f\x22\x13"
+        asked = time.time()
         assert t.raw(b"\x22\x12\x34", functional=True) is None            # suppressed for functional
+        assert t.answered_wall >= asked + P2_TIMEOUT_S - 0.001             # the wait that ended without one
         assert t.raw(b"\x3e\x00", functional=True) == b"\x7e\x00"
 
 

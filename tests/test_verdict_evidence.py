@@ -16,7 +16,7 @@ import pytest
 from isg_hil.bus.codec import BusContract
 from isg_hil.testing.busview import BusView, PeriodCheck
 from isg_hil.testing.checks import value_at
-from isg_hil.testing.plugin import HCU_STARVED, LIMITS_KEY, BenchRun, _Evidence, _void
+from isg_hil.testing.plugin import HCU_STARVED, LIMITS_KEY, BenchRun, _Evidence, _judged, _void
 
 LIMITS = {"max_stall_hcu_cycles": 2.0, "max_hcu_wait_hcu_cycles": 2.0, "attempts": 3}
 CONFIG = SimpleNamespace(stash={LIMITS_KEY: LIMITS})
@@ -102,6 +102,20 @@ def test_the_view_keeps_late_deliveries_and_the_hcu_s_gaps_without_reading_them_
     assert held[2] == pytest.approx(30.0, abs=5.0) and held[1] - held[0] == pytest.approx(0.030, abs=0.005)
     assert view.deliveries_late_by(40.0) == []
     assert view.read_until == -np.inf
+
+
+def test_a_uds_test_s_evidence_reaches_to_the_end_of_the_tester_s_last_wait_for_an_answer():
+    bench, run = harness(freezes=[[12.0, 12.03, 22.1]])
+    run.evidence_until = lambda: 5.0                               # the view was read up to 5 s
+    run.process = SimpleNamespace(sim_time=lambda wall: wall - 1000.0)
+    tester = SimpleNamespace(answered_wall=1011.0)                 # the last answer at 11 s
+    item = SimpleNamespace(config=CONFIG, fixturenames=["bench", "uds"], funcargs={"uds": tester},
+                           user_properties=[], stash={})
+    assert _judged(item, bench, failed=True) is None               # the freeze at 12 s came after what was seen
+    assert ("bench_overrun_after_evidence", _void(bench, CONFIG, None)) in item.user_properties
+    tester.answered_wall = 1013.0                                  # an answer after it: the freeze may have made it
+    assert "the host took it" in _judged(item, bench, failed=True)
+    assert _judged(item, bench, failed=False) is None              # a pass stands over it
 
 
 def fake_bench_run(read_until: float) -> BenchRun:

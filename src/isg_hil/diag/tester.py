@@ -45,6 +45,19 @@ class _Stack(isotp.CanStack):
             return None
 
 
+class _Connection(PythonIsoTpConnection):
+    """udsoncan's ISO-TP connection that keeps when its last wait for an answer ended (epoch s):
+    what a tester has seen of the server lies before it."""
+
+    answered_wall: float | None = None
+
+    def wait_frame(self, timeout=None, exception=False):
+        try:
+            return super().wait_frame(timeout=timeout, exception=exception)
+        finally:
+            self.answered_wall = time.time()
+
+
 class UdsTester:
     def __init__(self, bus, ids: DiagnosticIds, request_timeout_s: float = 8.0):
         """`bus` is the tester's own: it is filtered to the HCU's response ID (a tester on the
@@ -60,7 +73,7 @@ class UdsTester:
                 rxfn=lambda timeout: None, txfn=lambda msg: bus.send(_to_can(msg)),
                 address=isotp.Address(isotp.AddressingMode.Normal_11bits, txid=ids.functional, rxid=ids.response),
                 params=PARAMS)
-        self.connection = PythonIsoTpConnection(self.stack, name="isg-hil tester")
+        self.connection = _Connection(self.stack, name="isg-hil tester")
         config = dict(udsoncan.configs.default_client_config)
         config.update(data_identifiers=dict(dids.CODECS), request_timeout=request_timeout_s,
                       p2_timeout=P2_TIMEOUT_S, p2_star_timeout=P2_STAR_TIMEOUT_S,
@@ -73,6 +86,12 @@ class UdsTester:
 
     def __exit__(self, *exc) -> None:
         self.client.close()
+
+    @property
+    def answered_wall(self) -> float | None:
+        """When the tester's last wait for an answer ended (answered or timed out; epoch s), None
+        before its first request: a failure judged on its answers was seen by then."""
+        return self.connection.answered_wall
 
     # --- plain values --------------------------------------------------------------------------
     def dtcs(self, mask: int = AVAILABILITY_MASK) -> list[tuple[int, int]]:

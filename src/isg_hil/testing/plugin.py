@@ -737,17 +737,21 @@ def pytest_pyfunc_call(pyfuncitem):
 
 def _judged(item, harness: HarnessBench, failed: bool) -> str | None:
     """What voids this attempt, as one line, or None: it stands. A failure is voided by a stall of
-    the bench that began before its evidence was on the bus (`_void`); a pass stands over a stall
-    (JUnit property `bench_overrun_passed`), a stall can only make the HCU look worse."""
+    the bench that began before its evidence was on the bus (`_void`): what the test read of the
+    view, and for a test with the `uds` tester the end of its last wait for an answer; a pass
+    stands over a stall (JUnit property `bench_overrun_passed`), a stall can only make the HCU look
+    worse."""
     overrun = _void(harness, item.config, None)
     if overrun is None:
         return None
     if not failed:
         item.user_properties.append(("bench_overrun_passed", overrun))
         return None
-    if "uds" in item.fixturenames:               # the tester's answers are readings the view does not see
-        return overrun
     evidence = {id(r): r.evidence_until() for r in harness.runs}
+    if "uds" in item.fixturenames:               # the tester's answers are readings the view does not see
+        answered = item.funcargs["uds"].answered_wall
+        if answered is not None:
+            evidence = {id(r): max(evidence[id(r)], r.process.sim_time(answered)) for r in harness.runs}
     overrun_in_evidence = _void(harness, item.config, evidence)
     if overrun_in_evidence is None:
         seen = ", ".join(f"{r.scenario} by t = {evidence[id(r)]:.2f} s" for r in harness.runs)
