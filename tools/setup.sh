@@ -8,8 +8,9 @@ cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
 "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { echo "setup: Python 3.11 or newer is needed" >&2; exit 1; }
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
-# --no-compile: pip would byte-compile all ~100 installed packages (10 s here); Python compiles and
-# caches the modules a process imports when it first imports them
-.venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test,mf4,fmu]'
+.venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
+# pip byte-compiles what it installs: keep it, where PYTHONDONTWRITEBYTECODE is set no process caches
+# bytecode later and every one compiles its imports from source (the default test lane 2 min -> 3 min)
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test,mf4,fmu]'
 .venv/bin/isg-hil compile
 echo "setup: ready (.venv/bin/isg-hil)" >&2
