@@ -12,6 +12,7 @@ phase-locked to the replay (`isg_hil.bus.compare`).
 
 from __future__ import annotations
 
+import os
 import time
 
 import can
@@ -19,6 +20,7 @@ import can
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.compare import SignalDiff, compare  # noqa: F401  (the comparison replay reports)
 from isg_hil.bus.trace import TraceError, read_trace
+from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
 from isg_hil.shell.common import ShellError, StopFlag
 
 
@@ -66,7 +68,19 @@ def from_hcu_start(status, commands, lead_s: float):
 
 def replay(bus: can.BusABC, status_frames, stop: StopFlag, watch=lambda: None):
     """Send the status frames at their recorded wall times; return the frames received meanwhile
-    as (wall seconds from the first frame, id, payload)."""
+    as (wall seconds from the first frame, id, payload). The sender runs in the plant's class while
+    it replays (SCHED_FIFO where permitted, as the plant process that recorded the frames): as a
+    normal task on a loaded machine it sent frames late and the HCU's answers drifted from the
+    recorded ones."""
+    realtime = sched_fifo_in_effect(try_realtime_priority())
+    try:
+        return _send_and_receive(bus, status_frames, stop, watch)
+    finally:
+        if realtime:                     # the comparison after it is no real-time work
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def _send_and_receive(bus: can.BusABC, status_frames, stop: StopFlag, watch) -> list:
     received = []
     start = time.monotonic() + 0.2
     for t, frame_id, payload in status_frames:
