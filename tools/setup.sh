@@ -12,5 +12,7 @@ PYTHON=${PYTHON:-python3}
 # pip byte-compiles what it installs: keep it, where PYTHONDONTWRITEBYTECODE is set no process caches
 # bytecode later and every one compiles its imports from source (the default test lane 2 min -> 3 min)
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test,mf4,fmu]'
+# and the project's own modules, which an editable install leaves as source (for the same reason)
+.venv/bin/python -m compileall -q src
 .venv/bin/isg-hil compile
 echo "setup: ready (.venv/bin/isg-hil)" >&2
