@@ -115,3 +115,59 @@ def test_classic_can_only():
                 bus.send(can.Message(arbitration_id=1, data=bytes(12), is_fd=True))
         finally:
             bus.shutdown()
+
+
+def _until_heard(sender, receivers, timeout_s=10.0):
+    """Send a marker (ID 0x0CF) until every receiver has one: all of them are on the relay. The
+    receivers' buffers are then emptied, so what follows is all they get."""
+    deadline, heard = time.monotonic() + timeout_s, set()
+    while len(heard) < len(receivers) and time.monotonic() < deadline:
+        sender.send(can.Message(arbitration_id=0x0CF, data=b"", is_extended_id=False))
+        for i, bus in enumerate(receivers):
+            if bus.recv(0.05) is not None:
+                heard.add(i)
+    assert len(heard) == len(receivers), "a client never joined the relay"
+    for bus in receivers:
+        while bus.recv(0.05) is not None:
+            pass
+
+
+def test_drain_and_send_payloads_carry_what_recv_and_send_batch_do(embedded):
+    """The raw path of the embedded bus (the HCU's cycle: every frame at once, its commands in one
+    write) gives the same frames, in the same order, as the python-can path."""
+    from isg_hil.shell.common import drain as drain_all
+    from isg_hil.shell.common import message_of
+
+    a, b, c = (can.Bus(**embedded.config) for _ in range(3))
+    filtered = can.Bus(**embedded.config, can_filters=[{"can_id": 0x0C0, "can_mask": 0x7F0, "extended": False}])
+    try:
+        _until_heard(a, [b, c, filtered])
+        sent = [can.Message(arbitration_id=0x0C1, data=b"\x01\x02", is_extended_id=False),
+                can.Message(arbitration_id=0x18DAF110, data=bytes(range(8)), is_extended_id=True),
+                can.Message(arbitration_id=0x0C2, is_remote_frame=True, dlc=4, is_extended_id=False),
+                can.Message(arbitration_id=0x0D0, data=b"", is_extended_id=False)]
+        for msg in sent:
+            a.send(msg)
+        payloads = [(0x0C3, bytes([3] * 8)), (0x100, b"\x0a")]
+        a.send_payloads(payloads)
+        expected = [(m.arbitration_id, m.is_extended_id, m.is_remote_frame, bytes(m.data) if not m.is_remote_frame else b"")
+                    for m in sent] + [(i, False, False, d) for i, d in payloads]
+        by_recv = [(m.arbitration_id, m.is_extended_id, m.is_remote_frame, bytes(m.data) if not m.is_remote_frame else b"")
+                   for m in drain(c, len(expected))]
+        assert by_recv == expected
+        got, deadline = [], time.monotonic() + 10.0
+        while len(got) < len(expected) and time.monotonic() < deadline:
+            got += drain_all(b)
+        as_messages = [message_of(*f) for f in got]
+        assert [(m.arbitration_id, m.is_extended_id, m.is_remote_frame, bytes(m.data) if not m.is_remote_frame else b"")
+                for m in as_messages] == expected
+        assert as_messages[2].is_remote_frame and as_messages[2].dlc == 4
+        assert drain_all(b) == []
+        only, deadline = [], time.monotonic() + 10.0
+        while len(only) < 3 and time.monotonic() < deadline:
+            only += drain_all(filtered)
+        assert [frame_id for _, frame_id, _, _ in only] == [0x0C1, 0x0C2, 0x0C3]    # its filter, as recv applies it
+        assert filtered.recv(0.2) is None
+    finally:
+        for bus in (a, b, c, filtered):
+            bus.shutdown()

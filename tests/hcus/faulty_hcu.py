@@ -77,12 +77,12 @@ class FaultyNode(HcuNode):
         return super().step()
 
     def command_frame(self, codec, cmd):
-        msg = super().command_frame(codec, cmd)
+        frame_id, payload = super().command_frame(codec, cmd)
         if self.fault == "frozen_counter":
             self.counters[codec.frame_id] -= 1
         elif self.fault == "bad_crc" and self.counters[codec.frame_id] % 3 == 0:
-            msg.data[0] ^= 0xFF
-        return msg
+            payload = bytes([payload[0] ^ 0xFF]) + payload[1:]
+        return frame_id, payload
 
 
 def main() -> int:

@@ -44,6 +44,28 @@ class RelayBus(can.BusABC):
         for one read of the relay and one wake of each receiver instead of one per frame."""
         self._write(b"".join(_record(msg) for msg in msgs), timeout)
 
+    def send_payloads(self, frames: list[tuple[int, bytes]]) -> None:
+        """Send these (standard ID, payload) data frames in this order in one write, stamped now:
+        `send_batch` without a `can.Message` of each (a node's own cyclic frames)."""
+        stamp, pack = time.time(), RECORD.pack
+        self._write(b"".join(pack(stamp, frame_id, 0, len(data), data) for frame_id, data in frames), None)
+
+    def drain(self) -> list[tuple[float, int, int, bytes]]:
+        """Every frame the socket holds now, as (timestamp, ID, flags, data) in bus order, without
+        waiting and without a `can.Message` of each: what `recv(0.0)` until None would return, for
+        a node that reads all its frames at its cycle (the filters apply as in `recv`)."""
+        while self._fill(0.0):
+            pass
+        end = self.offset + (len(self.buffer) - self.offset) // RECORD_SIZE * RECORD_SIZE
+        if end == self.offset:
+            return []
+        with memoryview(self.buffer) as view:          # released before the buffer is resized again
+            frames = [(stamp, frame_id, flags, data[:dlc])
+                      for stamp, frame_id, flags, dlc, data in RECORD.iter_unpack(view[self.offset:end])
+                      if self.wanted is None or self._wanted(frame_id, flags)]
+        self.offset = end
+        return frames
+
     def _write(self, record: bytes, timeout: float | None) -> None:
         view = memoryview(record)
         deadline = None if timeout is None else time.monotonic() + timeout

@@ -1,4 +1,5 @@
-"""What both bus shells share: a stop flag for SIGINT/SIGTERM and the frame-statistics book."""
+"""What both bus shells share: a stop flag for SIGINT/SIGTERM, reading and sending a cycle's frames,
+and the frame-statistics book."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from collections import Counter, deque
 import can
 import numpy as np
 
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
 from isg_hil.errors import UserError
 from isg_hil.realtime.quantiles import StreamQuantiles
 
@@ -55,6 +57,37 @@ def send_frames(bus: can.BusABC, msgs: list[can.Message]) -> None:
     else:
         for msg in msgs:
             bus.send(msg)
+
+
+def send_payloads(bus: can.BusABC, frames: list[tuple[int, bytes]]) -> None:
+    """Send these (standard ID, payload) data frames in order: the embedded bus packs them into one
+    write without a `can.Message` each (`send_payloads`); any other bus gets `send_frames`."""
+    raw = getattr(bus, "send_payloads", None)
+    if raw is not None:
+        raw(frames)
+    else:
+        send_frames(bus, [frame(frame_id, payload) for frame_id, payload in frames])
+
+
+def drain(bus: can.BusABC) -> list[tuple[float, int, int, bytes]]:
+    """Every frame the bus has now, as (timestamp, ID, flags of `bus.wire`, data), in bus order:
+    the embedded bus's `drain` (no `can.Message` made of each), else `recv(0.0)` until None."""
+    raw = getattr(bus, "drain", None)
+    if raw is not None:
+        return raw()
+    frames = []
+    while (msg := bus.recv(0.0)) is not None:
+        flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
+                 | (FLAG_ERROR if msg.is_error_frame else 0))
+        frames.append((msg.timestamp, msg.arbitration_id, flags, bytes(msg.data)))
+    return frames
+
+
+def message_of(stamp: float, frame_id: int, flags: int, data: bytes) -> can.Message:
+    """The `can.Message` of one frame that `drain` returned."""
+    return can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
+                       is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
+                       dlc=len(data), data=None if flags & FLAG_REMOTE else data, check=False)
 
 
 def _percentiles_ms(counts_us: Counter, qs) -> list[float]:

@@ -25,9 +25,10 @@ import can
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import MessageSupervisor
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE
 from isg_hil.realtime import EventClock
 from isg_hil.realtime.loop import HeldCollector, try_realtime_priority
-from isg_hil.shell.common import ShellError, StopFlag, frame, send_frames
+from isg_hil.shell.common import ShellError, StopFlag, drain, message_of, send_payloads
 from isg_hil.signals import IsgMode
 from isg_hil.sim import Hcu
 
@@ -64,21 +65,19 @@ class HcuNode:
         self.cycles_since_start = 0
 
     def receive(self) -> None:
-        while True:
-            try:
-                msg = self.bus.recv(0.0)
-            except Exception as exc:  # each backend has its own way to say the bus is gone
-                raise BusLost(f"the bus {self.bus.channel_info} went away: {exc}") from None
-            if msg is None:
-                return
-            codec = self.status_by_id.get(msg.arbitration_id)
-            if codec is None or msg.is_error_frame or msg.is_remote_frame:
-                if self.diag is not None and self.diag.wants(msg.arbitration_id):
-                    self.diag.on_frame(msg)
+        try:
+            frames = drain(self.bus)
+        except Exception as exc:  # each backend has its own way to say the bus is gone
+            raise BusLost(f"the bus {self.bus.channel_info} went away: {exc}") from None
+        status_by_id, supervisors, status = self.status_by_id, self.supervisors, self.status
+        for stamp, frame_id, flags, payload in frames:
+            codec = status_by_id.get(frame_id)
+            if codec is None or flags & (FLAG_ERROR | FLAG_REMOTE):
+                if self.diag is not None and self.diag.wants(frame_id):
+                    self.diag.on_frame(message_of(stamp, frame_id, flags, payload))
                 continue
-            payload = bytes(msg.data)
-            supervisor = self.supervisors[msg.arbitration_id]
-            if supervisor.frame(payload) and not codec.decode_plausible_into(payload, self.status):
+            supervisor = supervisors[frame_id]
+            if supervisor.frame(payload) and not codec.decode_plausible_into(payload, status):
                 supervisor.implausible()
 
     def step(self) -> bool:
@@ -128,7 +127,7 @@ class HcuNode:
             cmd.isg_mode, cmd.isg_torque_request = IsgMode.OFF, 0.0
         frames = [self.command_frame(codec, cmd) for codec in self.contract.commands]
         try:
-            send_frames(self.bus, frames)
+            send_payloads(self.bus, frames)
         except (can.CanError, OSError) as exc:
             raise BusLost(f"cannot send the command frames on {self.bus.channel_info}: {exc}") from None
         self.sent += len(frames)
@@ -142,11 +141,11 @@ class HcuNode:
         except (can.CanError, OSError) as exc:
             raise BusLost(f"cannot send a UDS frame on {self.bus.channel_info}: {exc}") from None
 
-    def command_frame(self, codec, cmd) -> can.Message:
-        """One command frame with the message's next alive counter and its CRC."""
-        msg = frame(codec.frame_id, codec.encode(cmd, self.counters[codec.frame_id]))
+    def command_frame(self, codec, cmd) -> tuple[int, bytes]:
+        """(ID, payload) of one command frame with the message's next alive counter and its CRC."""
+        payload = codec.encode(cmd, self.counters[codec.frame_id])
         self.counters[codec.frame_id] += 1
-        return msg
+        return codec.frame_id, payload
 
     def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
         """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""
