@@ -79,7 +79,8 @@ def drain(bus: can.BusABC) -> list[tuple[float, int, int, bytes]]:
     while (msg := bus.recv(0.0)) is not None:
         flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
                  | (FLAG_ERROR if msg.is_error_frame else 0))
-        frames.append((msg.timestamp, msg.arbitration_id, flags, bytes(msg.data)))
+        data = bytes(msg.dlc) if msg.is_remote_frame else bytes(msg.data)     # as the embedded bus: DLC zero bytes
+        frames.append((msg.timestamp, msg.arbitration_id, flags, data))
     return frames
 
 
