@@ -37,10 +37,30 @@ def default_tolerance(signal) -> float:
     return 0.0 if integer else 2.0 * signal.conversion.scale
 
 
+def merged(windows) -> list[tuple[float, float]]:
+    """Overlapping (from, to) windows joined, in order."""
+    out: list[list[float]] = []
+    for lo, hi in sorted(windows):
+        if out and lo <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return [(lo, hi) for lo, hi in out]
+
+
 def compare(contract: BusContract, recorded, replayed, time_scale: float, skip_s: float, slack_cycles: float,
-            tolerances: dict[str, float], allowed_share: float = 0.0, messages=None) -> list[SignalDiff]:
+            tolerances: dict[str, float], allowed_share: float = 0.0, messages=None,
+            excluded=()) -> list[SignalDiff]:
     """Compare two sets of frames (t wall seconds, id, payload) of the `messages` (default: the
-    HCU's commands) signal by signal, in simulated time (wall × time_scale)."""
+    HCU's commands) signal by signal, in simulated time (wall × time_scale); recorded frames
+    inside one of the `excluded` (from, to) windows of simulated time are not compared."""
+    windows = merged(excluded)
+    starts = [lo for lo, _ in windows]
+
+    def left_out(t: float) -> bool:
+        i = bisect_right(starts, t) - 1
+        return i >= 0 and t <= windows[i][1]
+
     codecs = contract.commands if messages is None else messages
     names = {c.name for c in codecs}
     decoded = {"recorded": defaultdict(list), "replayed": defaultdict(list)}
@@ -63,7 +83,7 @@ def compare(contract: BusContract, recorded, replayed, time_scale: float, skip_s
             compared = mismatched = 0
             worst, first = 0.0, None
             for t, values in rec:
-                if t < skip_s:
+                if t < skip_s or (windows and left_out(t)):
                     continue
                 lo, hi = bisect_left(rep_t, t - slack), bisect_right(rep_t, t + slack)
                 if lo == hi:

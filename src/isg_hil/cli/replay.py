@@ -62,9 +62,19 @@ def replay(args) -> int:
         time.sleep(0.5)                       # let the HCU join (and start its clock) before the first frame
         say(f"replaying {len(status)} status frames of {args.trace} ({status[-1][0]:.1f} s wall, "
             f"recorded at time scale {scale:g}) to HCU pid {hcu.pid}")
-        replayed = replaying.replay(bus, status, stop, hcu.died)
-    diffs = replaying.compare(contract, recorded, replayed, scale, args.skip, args.slack, dict(args.tol), args.allow)
+        replayed = replaying.replay(bus, status, stop, hcu.died, replaying.late_limit_s(contract, scale))
+    slack_s = args.slack * max(c.cycle_s for c in contract.commands)
+
+    def compare_with(excluded):
+        return replaying.compare(contract, recorded, replayed.frames, scale, args.skip, args.slack, dict(args.tol),
+                                 args.allow, excluded=excluded)
+
+    diffs, code, note = replaying.judge(compare_with, replayed, scale, slack_s)
     if not any(d.compared for d in diffs):
         raise ShellError("the HCU sent no command frames during the replay (see replay-hcu.log)")
-    failed = print_diffs(f"replay of {args.trace}", diffs, args.json)
-    return 130 if stop else (1 if failed else 0)
+    print_diffs(f"replay of {args.trace}", diffs, args.json)
+    if stop:
+        return 130
+    if note:
+        say(note)
+    return code

@@ -8,12 +8,20 @@ command value matches when a replayed frame of the same message within `slack` c
 carries the same value within the signal's tolerance (default: exact for integer signals such as
 modes and gears, two steps of the DBC resolution for physical ones), since the HCU's cycle is not
 phase-locked to the replay (`isg_hil.bus.compare`).
+
+The replay notes every status frame that left later than half the shortest status cycle (simulated
+time) after its recorded time: the host did not keep the trace's timing there, and the HCU may
+have read that frame a cycle late. The HCU is then judged on the command frames outside a
+`LATE_SHADOW_S` window after each late frame; differences only inside those windows are
+inconclusive, not a failure of the HCU (`isg-hil replay` exits 3 and says where it fell behind).
 """
 
 from __future__ import annotations
 
 import os
+import select
 import time
+from dataclasses import dataclass, field
 
 import can
 
@@ -21,7 +29,7 @@ from isg_hil.bus.codec import BusContract
 from isg_hil.bus.compare import SignalDiff, compare  # noqa: F401  (the comparison replay reports)
 from isg_hil.bus.trace import TraceError, read_trace
 from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
-from isg_hil.shell.common import ShellError, StopFlag
+from isg_hil.shell.common import ShellError, StopFlag, drain
 
 
 def load_frames(path, contract: BusContract, warn=None):
@@ -66,38 +74,101 @@ def from_hcu_start(status, commands, lead_s: float):
     return shift(status), shift(commands)
 
 
-def replay(bus: can.BusABC, status_frames, stop: StopFlag, watch=lambda: None):
+LATE_SHADOW_S = 1.0     # simulated seconds after a late frame in which the HCU's commands may still show it
+
+
+@dataclass
+class Replayed:
+    """What a replay received, and how well it kept the trace's timing."""
+
+    frames: list                                  # (wall s from the first frame, id, payload) received
+    late_limit_s: float                           # a send later than this (wall s) counts as late
+    late: list = field(default_factory=list)      # (trace t s, wall s late) of each late send
+    worst_late_s: float = 0.0                     # the latest send, late or not
+
+    def fell_behind(self) -> str | None:
+        """One line on where the replay did not keep time, or None."""
+        if not self.late:
+            return None
+        t, late = max(self.late, key=lambda x: x[1])
+        return (f"{len(self.late)} status frames left more than {self.late_limit_s * 1e3:.1f} ms late "
+                f"(worst {late * 1e3:.1f} ms, at t = {t:.2f} s of the trace)")
+
+    def shadows(self, time_scale: float, slack_s: float) -> list[tuple[float, float]]:
+        """The windows of simulated time in which a late frame may have changed the HCU's commands:
+        from `slack_s` before it was due to `LATE_SHADOW_S` after it left."""
+        return [(t * time_scale - slack_s, (t + late) * time_scale + LATE_SHADOW_S) for t, late in self.late]
+
+
+def judge(compare_with, replayed: Replayed, time_scale: float, slack_s: float):
+    """(signal diffs to show, exit code, note): every command frame compared when the replay kept
+    time; else the frames outside the late frames' shadows judge the HCU (1 where they differ),
+    and differences only inside them are inconclusive (3). `compare_with(excluded)` compares."""
+    full = compare_with(())
+    behind = replayed.fell_behind()
+    if behind is None:
+        return full, (1 if any(not d.ok for d in full) else 0), None
+    outside = compare_with(replayed.shadows(time_scale, slack_s))
+    if any(not d.ok for d in outside):
+        return outside, 1, (f"the replay fell behind the trace ({behind}); the signals differ outside "
+                            f"{LATE_SHADOW_S:g} s after each late frame too, so the HCU fails all the same")
+    if any(not d.ok for d in full):
+        return full, 3, (f"inconclusive: the replay fell behind the trace: {behind}; the signals differ only "
+                         f"within {LATE_SHADOW_S:g} s after a late frame, which the HCU may have read a cycle "
+                         "late: not judged (run it again on a quieter machine)")
+    return full, 0, f"the replay fell behind the trace ({behind}); every signal matched all the same"
+
+
+def late_limit_s(contract: BusContract, time_scale: float) -> float:
+    """Half the shortest status cycle, in wall seconds at `time_scale`."""
+    return 0.5 * min(c.cycle_s for c in contract.status) / time_scale
+
+
+def replay(bus: can.BusABC, status_frames, stop: StopFlag, watch=lambda: None, late_s: float = float("inf")) -> Replayed:
     """Send the status frames at their recorded wall times; return the frames received meanwhile
-    as (wall seconds from the first frame, id, payload). The sender runs in the plant's class while
-    it replays (SCHED_FIFO where permitted, as the plant process that recorded the frames): as a
-    normal task on a loaded machine it sent frames late and the HCU's answers drifted from the
-    recorded ones."""
+    and the sends later than `late_s`. The sender runs in the plant's class while it replays
+    (SCHED_FIFO where permitted, as the plant process that recorded the frames): as a normal task
+    on a loaded machine it sent frames late and the HCU's answers drifted from the recorded ones."""
     realtime = sched_fifo_in_effect(try_realtime_priority())
     try:
-        return _send_and_receive(bus, status_frames, stop, watch)
+        return _send_and_receive(bus, status_frames, stop, watch, Replayed([], late_s))
     finally:
         if realtime:                     # the comparison after it is no real-time work
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def _send_and_receive(bus: can.BusABC, status_frames, stop: StopFlag, watch) -> list:
-    received = []
+def _waiter(bus: can.BusABC):
+    """wait(seconds): until a frame may be there or the time is up (`select` on the bus's socket
+    where it has one, else a sleep of at most 0.5 ms between reads)."""
+    try:
+        fd = bus.fileno()
+    except (NotImplementedError, AttributeError, OSError):
+        fd = None
+    if fd is None or fd < 0:
+        return lambda left: time.sleep(min(left, 0.0005))
+    return lambda left: select.select((fd,), (), (), left)
+
+
+def _send_and_receive(bus: can.BusABC, status_frames, stop: StopFlag, watch, out: Replayed) -> Replayed:
+    wait, received = _waiter(bus), out.frames
     start = time.monotonic() + 0.2
     for t, frame_id, payload in status_frames:
         due = start + t
         while True:
-            msg = bus.recv(0.0)
-            if msg is not None:
-                received.append((time.monotonic() - start, msg.arbitration_id, bytes(msg.data)))
-                continue
+            now = time.monotonic()
+            received.extend((now - start, frame_id_, data) for _, frame_id_, _, data in drain(bus))
             left = due - time.monotonic()
             if left <= 0:
                 break
-            time.sleep(min(left, 0.0005))
+            wait(left)
         if stop:
             break
+        late = time.monotonic() - due
         bus.send(can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False))
+        out.worst_late_s = max(out.worst_late_s, late)
+        if late > out.late_limit_s:
+            out.late.append((t, late))
         reason = watch()
         if reason:
             raise ShellError(reason)
-    return received
+    return out
