@@ -45,7 +45,7 @@ def test_a_send_held_up_is_noted_with_its_trace_time_and_lateness():
         bus.shutdown()
     assert len(bus.sent) == 20
     assert done.late and done.late[0][0] == 5 * 0.002            # the frame after the held-up send
-    assert all(late > 0.005 for _, late in done.late) and done.worst_late_s >= 0.04
+    assert all(late > 0.005 for _, late in done.late) and max(late for _, late in done.late) >= 0.04
     assert "status frames left more than 5.0 ms late" in done.fell_behind()
 
 
@@ -63,7 +63,7 @@ def test_a_replay_that_kept_time_judges_every_frame():
 
 
 def test_differences_only_after_late_frames_are_inconclusive_and_elsewhere_a_failure():
-    behind = Replayed([], 0.005, late=[(12.5, 0.04)], worst_late_s=0.04)
+    behind = Replayed([], 0.005, late=[(12.5, 0.04)])
     assert behind.shadows(3.0, 0.015) == [(37.5 - 0.015, (12.5 + 0.04) * 3.0 + LATE_SHADOW_S)]
     only_in_shadow = lambda excluded: [diff(0 if excluded else 4)]
     shown, code, note = judge(only_in_shadow, behind, 3.0, 0.015)

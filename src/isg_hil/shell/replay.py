@@ -19,8 +19,6 @@ inconclusive, not a failure of the HCU (`isg-hil replay` exits 3 and says where 
 from __future__ import annotations
 
 import os
-import select
-import time
 from dataclasses import dataclass, field
 
 import can
@@ -28,7 +26,7 @@ import can
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.compare import SignalDiff, compare  # noqa: F401  (the comparison replay reports)
 from isg_hil.bus.trace import TraceError, read_trace
-from isg_hil.realtime.loop import sched_fifo_in_effect, try_realtime_priority
+from isg_hil.realtime.loop import SystemTimebase, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.shell.common import ShellError, StopFlag, drain
 
 
@@ -84,7 +82,6 @@ class Replayed:
     frames: list                                  # (wall s from the first frame, id, payload) received
     late_limit_s: float                           # a send later than this (wall s) counts as late
     late: list = field(default_factory=list)      # (trace t s, wall s late) of each late send
-    worst_late_s: float = 0.0                     # the latest send, late or not
 
     def fell_behind(self) -> str | None:
         """One line on where the replay did not keep time, or None."""
@@ -137,35 +134,24 @@ def replay(bus: can.BusABC, status_frames, stop: StopFlag, watch=lambda: None, l
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def _waiter(bus: can.BusABC):
-    """wait(seconds): until a frame may be there or the time is up (`select` on the bus's socket
-    where it has one, else a sleep of at most 0.5 ms between reads)."""
-    try:
-        fd = bus.fileno()
-    except (NotImplementedError, AttributeError, OSError):
-        fd = None
-    if fd is None or fd < 0:
-        return lambda left: time.sleep(min(left, 0.0005))
-    return lambda left: select.select((fd,), (), (), left)
+POLL_S = 0.0005          # between reads of a bus without a socket to wait on (socketcand's client)
 
 
 def _send_and_receive(bus: can.BusABC, status_frames, stop: StopFlag, watch, out: Replayed) -> Replayed:
-    wait, received = _waiter(bus), out.frames
-    start = time.monotonic() + 0.2
+    tb, received = SystemTimebase(bus), out.frames       # waits in select on the bus's socket where it has one
+    start = tb.perf() + 0.2
     for t, frame_id, payload in status_frames:
         due = start + t
         while True:
-            now = time.monotonic()
+            now = tb.perf()
             received.extend((now - start, frame_id_, data) for _, frame_id_, _, data in drain(bus))
-            left = due - time.monotonic()
-            if left <= 0:
+            if tb.perf() >= due:
                 break
-            wait(left)
+            tb.wait(due if tb.wakes_for_frames else min(due, tb.perf() + POLL_S))
         if stop:
             break
-        late = time.monotonic() - due
+        late = tb.perf() - due
         bus.send(can.Message(arbitration_id=frame_id, data=payload, is_extended_id=False))
-        out.worst_late_s = max(out.worst_late_s, late)
         if late > out.late_limit_s:
             out.late.append((t, late))
         reason = watch()
