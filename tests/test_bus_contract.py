@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from isg_hil.bus.codec import BusContract, ContractError, default_dbc
+from isg_hil.bus.packing import FramePacker
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.signals import HcuCommands, VehicleStatus
 
@@ -150,13 +151,64 @@ def _fields_from(codec, data):
 def test_the_shift_codec_encodes_the_bytes_cantools_encodes(codec, data):
     source = _fields_from(codec, data)
     counter = data.draw(st.integers(0, 40))
+    assert codec.encode(source, counter) == _cantools_payload(codec, source, counter)
+
+
+def _cantools_payload(codec, source, counter: int) -> bytes:
+    """What cantools encodes for `source`'s fields (clamped into the DBC range), with the E2E CRC."""
     values = {codec.crc_signal: 0, codec.counter_signal: counter % 16}
     for b in codec.bindings:
         value = getattr(source, b.field) / b.to_si
         values[b.signal] = min(max(value, b.minimum), b.maximum)
     expected = bytearray(codec.message.encode(values, scaling=True, padding=False, strict=False))
     expected[0] = compute_profile2_crc(expected, codec.data_id)
-    assert codec.encode(source, counter) == bytes(expected)
+    return bytes(expected)
+
+
+def _all_fields_from(codecs, data, target):
+    for codec in codecs:
+        for b in codec.bindings:
+            span = b.maximum - b.minimum
+            value = data.draw(st.floats(b.minimum - 0.2 * span, b.maximum + 0.2 * span, allow_nan=False)) * b.to_si
+            setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
+    return target
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(["status", "commands"]), st.data())
+def test_one_packing_call_encodes_any_subset_of_messages_in_any_order_as_cantools_does(group, data):
+    """`FramePacker.encode`, as the plant (status frames due at one instant) and the HCU (its four
+    commands) call it: the chosen messages, each with its own counter, in the order asked."""
+    codecs = getattr(CONTRACT, group)
+    source = _all_fields_from(codecs, data, VehicleStatus() if group == "status" else HcuCommands())
+    chosen = data.draw(st.lists(st.sampled_from(range(len(codecs))), min_size=1, max_size=len(codecs), unique=True))
+    counters = [data.draw(st.integers(0, 10**6)) for _ in chosen]
+    payloads = FramePacker(codecs).encode(source, chosen, counters)
+    assert payloads == [_cantools_payload(codecs[m], source, n) for m, n in zip(chosen, counters)]
+
+
+def test_a_signal_with_an_integer_scale_is_packed_as_cantools_packs_it(tmp_path):
+    """cantools converts a signal with an integer scale and offset by its own rule (it divides only
+    where `divmod` leaves a remainder); a user's DBC may have one."""
+    text = default_dbc().read_text().replace('SG_ ChargePowerLimit : 16|16@1+ (0.001,0) [0|60]',
+                                              'SG_ ChargePowerLimit : 16|16@1+ (2,-100) [-100|60]')
+    assert text != default_dbc().read_text()
+    path = tmp_path / "integer_scale.dbc"
+    path.write_text(text)
+    codec = BusContract(path).by_name["BMS_Limits"]
+    kinds = {type(codec.message.get_signal_by_name(b.signal).conversion).__name__ for b in codec.bindings}
+    assert "LinearIntegerConversion" in kinds
+    status = VehicleStatus()
+    for kw in (0.0, 1.0, 2.0, 3.0, 7.5, 58.0, 59.0, 60.0, -100.0, -99.0, -33.3, 1e6, -1e6):
+        status.charge_power_limit = kw * 1000.0
+        assert codec.encode(status, 5) == _cantools_payload(codec, status, 5), kw
+
+
+def test_a_value_that_is_not_finite_is_named_in_one_line():
+    status = CONTRACT.status_defaults()
+    status.soc = float("nan")
+    with pytest.raises(ValueError, match=r"BMS_Status\.Soc: soc = nan is not a finite value"):
+        FramePacker(CONTRACT.status).encode(status, list(range(len(CONTRACT.status))), [0] * len(CONTRACT.status))
 
 
 @settings(max_examples=600, deadline=None)

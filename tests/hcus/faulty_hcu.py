@@ -76,13 +76,15 @@ class FaultyNode(HcuNode):
             time.sleep(STALL_S)
         return super().step()
 
-    def command_frame(self, codec, cmd):
-        frame_id, payload = super().command_frame(codec, cmd)
+    def command_frames(self, cmd):
+        frames = super().command_frames(cmd)
         if self.fault == "frozen_counter":
-            self.counters[codec.frame_id] -= 1
-        elif self.fault == "bad_crc" and self.counters[codec.frame_id] % 3 == 0:
-            payload = bytes([payload[0] ^ 0xFF]) + payload[1:]
-        return frame_id, payload
+            for frame_id, _ in frames:
+                self.counters[frame_id] -= 1
+        elif self.fault == "bad_crc":
+            frames = [(frame_id, bytes([payload[0] ^ 0xFF]) + payload[1:]) if self.counters[frame_id] % 3 == 0
+                      else (frame_id, payload) for frame_id, payload in frames]
+        return frames
 
 
 def main() -> int:

@@ -7,10 +7,11 @@ convert to the SI unit of that field (`rpm` -> rad/s, `%` -> fraction, ...). Eve
 E2E profile 2 layout: byte 0 a CRC-8 computed by `cantools.autosar`, bits 8..11 an alive counter;
 the message's data ID, cycle time, send offset and safe state are DBC attributes.
 
-Frames are packed and unpacked here with integer shifts (every signal is an Intel integer signal,
-which the contract checks), each value scaled by its own cantools conversion object: cantools'
+Frames are packed and unpacked with integer shifts (every signal is an Intel integer signal,
+which the contract checks), each value scaled as its own cantools conversion scales it: cantools'
 `Message.encode`/`decode` build dictionaries per frame and cost a real-time loop several times
-more. `tests/test_bus_contract.py` holds both paths to the same bytes and values.
+more. Packing is compiled (`isg_hil.bus.packing`: all the frames a sender sends at one instant
+in one call); unpacking is here. `tests/test_bus_contract.py` holds both to cantools' bytes and values.
 
 Diagnostic messages (the `DiagRequest` / `DiagResponse` message attributes, as CANdb++ marks
 them) carry ISO 15765-2 frames, not signals: they are kept apart in `BusContract.diagnostics`
@@ -29,7 +30,8 @@ from pathlib import Path
 
 import cantools
 
-from isg_hil.bus.e2e import COUNTER_MODULO, Profile2Crc
+from isg_hil.bus.e2e import Profile2Crc
+from isg_hil.bus.packing import FramePacker
 from isg_hil.errors import UserError
 from isg_hil.signals import HcuCommands, VehicleStatus
 from isg_hil.units import KMH, RPM
@@ -102,6 +104,7 @@ class MessageCodec:
         # per signal, what a decode needs in the order it needs it: a raw value becomes the DBC's
         # physical value as every cantools conversion of a numeric signal computes it
         # (raw * scale + offset; choices are not decoded), then the field's SI value
+        self._packer = None                 # this message alone, made at the first encode
         self.decoding = [(b.field, start, mask, sign, conversion.scale, conversion.offset, b.minimum, b.maximum,
                           b.to_si, None if b.kind is float else b.kind)
                          for b, conversion, start, mask, sign in self.layout]
@@ -109,17 +112,13 @@ class MessageCodec:
     def encode(self, source, counter: int) -> bytes:
         """The frame payload for the fields of `source`, with `counter` and its CRC.
 
-        Values are clamped into the DBC range here, so an out-of-range value saturates instead of
-        wrapping around; the raw value is the signal's own cantools conversion of it.
+        Values are clamped into the DBC range, so an out-of-range value saturates instead of
+        wrapping around; the raw value is the signal's own cantools conversion of it. The packing
+        itself is `isg_hil.bus.packing` (a `FramePacker` encodes several messages in one call).
         """
-        bits = (counter % COUNTER_MODULO) << 8                  # the alive counter: bits 8..11
-        for b, conversion, start, mask, _ in self.layout:
-            value = getattr(source, b.field) / b.to_si
-            value = b.minimum if value < b.minimum else b.maximum if value > b.maximum else value
-            bits |= (conversion.numeric_scaled_to_raw(value) & mask) << start
-        payload = bytearray(bits.to_bytes(8, "little")[:self.length])
-        payload[0] = self.crc(payload)
-        return bytes(payload)
+        if self._packer is None:
+            self._packer = FramePacker([self])
+        return self._packer.encode(source, [0], [counter])[0]
 
     def crc_ok(self, payload: bytes) -> bool:
         return len(payload) == self.length and payload[0] == self.crc(payload)

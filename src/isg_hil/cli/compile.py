@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 
 from isg_hil.cli import options
 
@@ -18,11 +19,16 @@ def compile_core(args) -> int:
     """Every entry point of the core compiled (or loaded) once, so that a plant or HCU process started
     afterwards loads machine code from the cache instead of compiling for tens of seconds first."""
     from isg_hil import config, jit, sim
+    from isg_hil.bus.codec import BusContract
 
     if not jit.ENABLED:
         print("isg-hil: the model runs as plain Python here: nothing to compile", file=sys.stderr)
         return 0
-    seconds = sim.compile_core(config.load_calibration(args.ecus))
+    started = time.perf_counter()
+    sim.compile_core(config.load_calibration(args.ecus))
+    contract = BusContract(None)                     # and the frame packer the plant and the HCU encode with
+    contract.commands[0].encode(contract.command_defaults(), 0)
+    seconds = time.perf_counter() - started
     print(f"isg-hil: model core ready in {seconds:.1f} s (numba cache {jit.cache_dir(jit.source_digest())})",
           file=sys.stderr)
     return 0

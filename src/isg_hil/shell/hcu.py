@@ -24,6 +24,7 @@ from __future__ import annotations
 import can
 
 from isg_hil.bus.codec import BusContract
+from isg_hil.bus.packing import FramePacker
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE
 from isg_hil.realtime import EventClock
@@ -48,6 +49,9 @@ class HcuNode:
         self.stop = stop if stop is not None else StopFlag()
         self.status_by_id = {c.frame_id: c for c in contract.status}
         self.isg_needs = [c.frame_id for c in contract.status if c.sender in ISG_NEEDS]
+        self.command_packer = FramePacker(contract.commands)
+        self.command_ids = [c.frame_id for c in contract.commands]
+        self.command_indices = list(range(len(contract.commands)))
         self._peer_bits: list[tuple[int, int]] | None = None      # (frame ID, DID 0104 bit), at first use
         self.diag = diag                     # an isg_hil.diag.DiagnosticServer, or None
         self.cycles = 0
@@ -125,7 +129,7 @@ class HcuNode:
         cmd = self.strategy.step(self.status)
         if isg_lost:
             cmd.isg_mode, cmd.isg_torque_request = IsgMode.OFF, 0.0
-        frames = [self.command_frame(codec, cmd) for codec in self.contract.commands]
+        frames = self.command_frames(cmd)
         try:
             send_payloads(self.bus, frames)
         except (can.CanError, OSError) as exc:
@@ -141,11 +145,13 @@ class HcuNode:
         except (can.CanError, OSError) as exc:
             raise BusLost(f"cannot send a UDS frame on {self.bus.channel_info}: {exc}") from None
 
-    def command_frame(self, codec, cmd) -> tuple[int, bytes]:
-        """(ID, payload) of one command frame with the message's next alive counter and its CRC."""
-        payload = codec.encode(cmd, self.counters[codec.frame_id])
-        self.counters[codec.frame_id] += 1
-        return codec.frame_id, payload
+    def command_frames(self, cmd) -> list[tuple[int, bytes]]:
+        """(ID, payload) of each command frame, each with its message's next alive counter and its CRC."""
+        counters = self.counters
+        payloads = self.command_packer.encode(cmd, self.command_indices, [counters[i] for i in self.command_ids])
+        for frame_id in self.command_ids:
+            counters[frame_id] += 1
+        return list(zip(self.command_ids, payloads))
 
     def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
         """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""

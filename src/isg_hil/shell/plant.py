@@ -39,6 +39,7 @@ import numpy as np
 
 from isg_hil import config, loop, sim
 from isg_hil.bus.codec import BusContract
+from isg_hil.bus.packing import FramePacker
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.bus.trace import TraceWriter
 from isg_hil.cycles import DriveCycle
@@ -121,6 +122,7 @@ class PlantProcess:
         self.steps_per_cycle = steps
         self.status_offset = [self._offset_steps(codec) for codec in self.status_codecs]
         self.counters = [0] * len(self.status_codecs)
+        self.status_packer = FramePacker(self.status_codecs)
         self.ready: list[can.Message | None] = [None] * len(self.status_codecs)   # this cycle's status frames
         # per cycle k, (offset, status messages due) in step order, repeating every `len(self.due)` cycles
         self.due = [self._due_in(k) for k in range(math.lcm(*self.status_every))]
@@ -199,10 +201,11 @@ class PlantProcess:
     def prepare_status(self, messages) -> None:
         """Encode this cycle's frames of these status messages (indices into `status_codecs`) at once,
         each with its next counter: they all carry the status of the cycle's start, whenever they leave."""
-        for i in messages:
-            self.ready[i] = frame(self.status_codecs[i].frame_id,
-                                  self.status_codecs[i].encode(self.status, self.counters[i]), 0.0)
-            self.counters[i] += 1
+        counters = self.counters
+        payloads = self.status_packer.encode(self.status, messages, [counters[i] for i in messages])
+        for i, payload in zip(messages, payloads):
+            self.ready[i] = frame(self.status_codecs[i].frame_id, payload, 0.0)
+            counters[i] += 1
 
     def send_status(self, messages) -> None:
         """Send the prepared frames of these status messages now, in this order."""
