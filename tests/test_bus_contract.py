@@ -135,9 +135,10 @@ def test_a_dbc_without_the_e2e_layout_is_refused(tmp_path):
         BusContract(path)
 
 
-def _fields_from(codec, data):
-    """A dataclass instance with random values (in range and beyond) on the codec's fields."""
-    target = VehicleStatus() if codec.sender != "HCU" else HcuCommands()
+def _fields_from(codec, data, target=None):
+    """A dataclass instance (`target`, or a new one) with random values (in range and beyond) on
+    the codec's fields."""
+    target = target if target is not None else VehicleStatus() if codec.sender != "HCU" else HcuCommands()
     for b in codec.bindings:
         span = b.maximum - b.minimum
         physical = data.draw(st.floats(b.minimum - 0.2 * span, b.maximum + 0.2 * span, allow_nan=False))
@@ -167,10 +168,7 @@ def _cantools_payload(codec, source, counter: int) -> bytes:
 
 def _all_fields_from(codecs, data, target):
     for codec in codecs:
-        for b in codec.bindings:
-            span = b.maximum - b.minimum
-            value = data.draw(st.floats(b.minimum - 0.2 * span, b.maximum + 0.2 * span, allow_nan=False)) * b.to_si
-            setattr(target, b.field, value if b.kind is float else b.kind(round(value)))
+        _fields_from(codec, data, target)
     return target
 
 

@@ -101,10 +101,10 @@ class MessageCodec:
         self.crc_signal = f"{self.name}_CRC"
         self.counter_signal = f"{self.name}_Counter"
         self.layout = [(b, *_intel_layout(message.get_signal_by_name(b.signal))) for b in bindings]
+        self._packer = None                 # this message alone, made at the first encode
         # per signal, what a decode needs in the order it needs it: a raw value becomes the DBC's
         # physical value as every cantools conversion of a numeric signal computes it
         # (raw * scale + offset; choices are not decoded), then the field's SI value
-        self._packer = None                 # this message alone, made at the first encode
         self.decoding = [(b.field, start, mask, sign, conversion.scale, conversion.offset, b.minimum, b.maximum,
                           b.to_si, None if b.kind is float else b.kind)
                          for b, conversion, start, mask, sign in self.layout]

@@ -20,14 +20,14 @@ def compile_core(args) -> int:
     afterwards loads machine code from the cache instead of compiling for tens of seconds first."""
     from isg_hil import config, jit, sim
     from isg_hil.bus.codec import BusContract
+    from isg_hil.bus.packing import FramePacker
 
     if not jit.ENABLED:
         print("isg-hil: the model runs as plain Python here: nothing to compile", file=sys.stderr)
         return 0
     started = time.perf_counter()
     sim.compile_core(config.load_calibration(args.ecus))
-    contract = BusContract(None)                     # and the frame packer the plant and the HCU encode with
-    contract.commands[0].encode(contract.command_defaults(), 0)
+    FramePacker(BusContract(None).commands)          # and the frame packing the plant and the HCU encode with
     seconds = time.perf_counter() - started
     print(f"isg-hil: model core ready in {seconds:.1f} s (numba cache {jit.cache_dir(jit.source_digest())})",
           file=sys.stderr)
