@@ -98,10 +98,8 @@ class World:
 
 
 class WorldTimebase:
-    """The world's clock as the plant's `Timebase`: waiting moves the world to the deadline or to the
-    next HCU frame's arrival, whichever comes first."""
-
-    wakes_for_frames = True
+    """The world's clock as the plant's `Timebase`: waiting moves the world to the deadline (the HCU's
+    frames that arrive meanwhile wait on the plant's bus until it reads them)."""
 
     def __init__(self, world: World):
         self.world = world
@@ -115,12 +113,7 @@ class WorldTimebase:
         self.world.advance(self.world.now + seconds)
 
     def wait(self, deadline: float) -> bool:
-        world = self.world
-        arrival = world.next_arrival()
-        if arrival is not None and arrival < deadline:
-            world.advance(arrival)
-            return True
-        world.advance(deadline)
+        self.world.advance(deadline)
         return False
 
 

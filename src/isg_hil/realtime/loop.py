@@ -1,8 +1,9 @@
-"""Drift-free deadlines on a step grid for one loop thread, woken by the bus or by the next deadline.
+"""Drift-free deadlines on a step grid for one loop thread, woken by its next deadline.
 
 Step n of a loop is due at `t0 + n * step` on a monotonic clock, so sleep errors never accumulate.
-A loop does not wake every step: it waits for the step of its next event (`EventClock.wait_for`),
-in `select` on its bus's socket, so a frame that arrives meanwhile wakes it at once. Waiting only
+A loop does not wake every step: it sleeps until the step of its next event (`EventClock.wait_for`);
+the frames that came meanwhile wait in its bus's socket until that event reads them (a wake per
+frame costs a process on this kind of machine more than reading the frame). Waiting only
 sleeps by default; `spin_s` adds a spin before each deadline, at most a tenth of a step (the CPU is
 shared with the peers; BENCHMARKS.md has what a spin buys at each time scale). A late event is not
 skipped (simulated time stays exact); later events run back to back until the loop has caught up.
@@ -144,7 +145,8 @@ class HeldCollector:
 
 
 class SystemTimebase:
-    """The machine's clocks; `wait` sleeps in `select` on the bus's socket where it has one."""
+    """The machine's clocks; `wait` sleeps, in `select` on the bus's socket where one is given (a
+    loop that reads a frame when it comes: the replay)."""
 
     perf = staticmethod(time.perf_counter)     # monotonic seconds: the deadlines
     wall = staticmethod(time.time)             # epoch seconds: frame timestamps
@@ -192,7 +194,7 @@ class EventClock:
         return self.t0 + n * self.period
 
     def step_at(self, now: float) -> int:
-        """The first step due at or after `now`: where a frame read at `now` belongs."""
+        """The first step due at or after `now`: where a frame that came at `now` belongs."""
         n = max(0, int((now - self.t0) / self.period))
         while n > 0 and self.due(n - 1) >= now:
             n -= 1
@@ -200,17 +202,15 @@ class EventClock:
             n += 1
         return n
 
-    def wait_for(self, n: int, on_frame=None) -> float:
-        """Block until step `n` is due; `on_frame(step)` is called for each wake by a frame meanwhile,
-        with the step the frame belongs to (at most `n`). Returns the lateness at step `n` in seconds."""
+    def wait_for(self, n: int) -> float:
+        """Block until step `n` is due; the lateness at step `n` in seconds."""
         tb, due = self.timebase, self.t0 + n * self.period
         wake = due - self.spin
         while True:
             now = tb.perf()
             if now >= wake:
                 break
-            if tb.wait(wake) and on_frame is not None:
-                on_frame(min(self.step_at(tb.perf()), n))
+            tb.wait(wake)
         if now < due:
             while now < due:                    # the spin, if any
                 now = tb.perf()

@@ -3,9 +3,9 @@
 One loop thread does everything, on a drift-free step grid (`EventClock`: plant step n is due at
 t0 + n·dt/K in wall time, K = time scale), and it works only at events: the start of a controller
 cycle, a status frame due (each message at its DBC cycle time and at its offset in the cycle, the
-DBC's GenMsgStartDelayTime), a frame from the HCU, and a fault
-of the injector that acts per step (delayed frames, a flood). Between events it sleeps in `select`
-on the bus's socket. At the start of controller cycle k it
+DBC's GenMsgStartDelayTime), and a fault of the injector that acts per step (delayed frames, a
+flood). Between events it sleeps; the HCU's frames wait in the bus's socket until the next event
+reads them. At the start of controller cycle k it
 
 1. integrates the previous cycle's plant steps in one compiled call (`loop.plant_steps`: the
    actuators are held through a cycle, so nothing between the events needs them one by one);
@@ -16,9 +16,9 @@ on the bus's socket. At the start of controller cycle k it
 3. runs the plant side of the closed loop (`loop.plant_side_cycle`: the driver, the status the
    frames carry, the ECUs applying the latest commands), the same compiled code the offline loop runs.
 
-Each HCU frame is read when it arrives (a wake of the `select`) and is checked there (CRC, alive
-counter) and filed with the plant step it arrived in; a status frame carries the status of its
-cycle, with its counter and CRC. Commands take effect at the next cycle start, status frames
+Each event first reads every HCU frame that came before it; each is checked (CRC, alive counter,
+range) and filed with the plant step it came in (from its timestamp); a status frame carries the
+status of its cycle, with its counter and CRC. Commands take effect at the next cycle start, status frames
 leave at their steps, and the plant integrates the same steps with the same actuators as a loop
 that woke every step would: `tests/test_stepping_equivalence.py` holds this shell to such a loop's
 frames and timeseries bit for bit. This shell owns frames, supervision and the clock; none of
@@ -42,6 +42,7 @@ from isg_hil.bus.codec import BusContract
 from isg_hil.bus.packing import FramePacker
 from isg_hil.bus.supervision import MessageSupervisor
 from isg_hil.bus.trace import TraceWriter
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE
 from isg_hil.cycles import DriveCycle
 from isg_hil.driver.scripted import NO_SCRIPT
 from isg_hil.options import RunOptions
@@ -49,7 +50,7 @@ from isg_hil.realtime import EventClock, SystemTimebase
 from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.loop import HeldCollector, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
-from isg_hil.shell.common import MessageBook, ShellError, StopFlag, frame, send_frames
+from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain, frame, message_of, send_frames
 from isg_hil.signals import VehicleStatus
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (docs/bus.md)
@@ -93,7 +94,8 @@ class PlantProcess:
                  trace: TraceWriter | None = None, stop: StopFlag | None = None, script: np.ndarray = NO_SCRIPT,
                  timebase=None):
         sim.check_cycle_sampling(cycle, opts)
-        self.timebase = timebase if timebase is not None else SystemTimebase(bus)   # a test's may be simulated
+        # no wake for a frame: frames wait in the socket until the next event reads them
+        self.timebase = timebase if timebase is not None else SystemTimebase()      # a test's may be simulated
         self.bus, self.bus_config, self.contract, self.cal = bus, bus_config, contract, cal
         self.cycle, self.opts, self.realtime = cycle, opts, realtime
         self.trace = trace
@@ -163,27 +165,33 @@ class PlantProcess:
         return self.records.state[0]
 
     # --- frames --------------------------------------------------------------------------------
-    def receive(self) -> None:
-        bus, trace, book, t, injector = self.bus, self.trace, self.book, self.t, self.injector
-        while True:
-            msg = bus.recv(0.0)
-            if msg is None:
-                return
+    def receive(self, clock: EventClock | None = None) -> None:
+        """Read every frame the bus holds now. Each HCU frame is checked (length, CRC, alive counter,
+        range) and filed with the plant step it arrived in, from its timestamp, on `clock`'s step
+        grid (without a clock: the current step)."""
+        trace, book, injector = self.trace, self.book, self.injector
+        frames = drain(self.bus)
+        if not frames:
+            return
+        t, dt = self.t, self.opts.dt
+        if clock is not None:
+            tb = self.timebase
+            to_perf = tb.perf() - tb.wall()            # a frame's wall timestamp on the loop's clock
+            last = clock.last
+        for stamp, frame_id, flags, payload in frames:
             if injector is not None and not injector.incoming_allowed():
                 continue                               # the HCU's link is cut: its frames never arrive
             if trace is not None:
-                trace.write(msg)
-            codec = self.command_by_id.get(msg.arbitration_id)
-            if codec is None or msg.is_error_frame or msg.is_remote_frame:
-                if msg.arbitration_id in self.contract.diagnostic_names:
+                trace.write(message_of(stamp, frame_id, flags, payload))
+            codec = self.command_by_id.get(frame_id)
+            if codec is None or flags & (FLAG_ERROR | FLAG_REMOTE):
+                if frame_id in self.contract.diagnostic_names:
                     book.diagnostic_frames += 1        # a tester talking to the HCU: traced, not ours
                 else:
                     book.unknown_frames += 1
                 continue
-            book.on_received(codec.name, t)
-            book.on_latency(self.timebase.wall() - msg.timestamp)
-            payload = bytes(msg.data)
-            supervisor = self.supervisor_by_id[msg.arbitration_id]
+            book.on_received(codec.name, t if clock is None else min(clock.step_at(stamp + to_perf), last) * dt)
+            supervisor = self.supervisor_by_id[frame_id]
             if supervisor.frame(payload) and not codec.decode_plausible_into(payload, self.cmd_rx):
                 supervisor.implausible()
 
@@ -254,7 +262,7 @@ class PlantProcess:
         r = self.records
         k = 0
         while not self.stop:
-            clock.wait_for(k, lambda _step: self.receive())
+            clock.wait_for(k)
             self.receive()
             if self.on_cycle is not None:
                 self.on_cycle(self.t)
@@ -275,11 +283,6 @@ class PlantProcess:
                 missing = [c.name for c, s in zip(self.commands, self.supervisors) if s.timed_out]
                 raise ShellError(f"no valid HCU frames on {self.bus.channel_info} after "
                                  f"{self.realtime.hcu_wait_s:g} s (missing: {', '.join(missing)}); is an HCU running?")
-
-    def _frame_arrived(self, step: int) -> None:
-        """A wake by the bus: read what came, filed with the plant step it arrived in."""
-        self.t = step * self.opts.dt
-        self.receive()
 
     def run(self) -> sim.RunResult:
         opts, tb = self.opts, self.timebase
@@ -312,9 +315,7 @@ class PlantProcess:
         injector, wall_dt = self.injector, opts.dt / self.realtime.time_scale
         snapshot_every = max(1, int(round(0.2 * self.realtime.time_scale / opts.cycle_s)))
         s = r.state[0]
-        on_frame = self._frame_arrived
         due, period = self.due, len(self.due)
-        read_every_event = not tb.wakes_for_frames     # else frames are read when they wake the loop
         for k in range(n):
             if k > 0:                                  # the previous cycle's steps, actuators held
                 t_model = tb.perf()
@@ -332,17 +333,15 @@ class PlantProcess:
             first, (offsets, messages, in_order) = k * steps, due[k % period]
             j = 0
             while j < steps:
-                late = clock.wait_for(first + j, on_frame)
+                late = clock.wait_for(first + j)
                 self.t = (first + j) * opts.dt
                 if late >= STALL_RECORDED_S:
                     self.stalls.note(self.t, late)
+                self.receive(clock)                    # all that came before this event
                 if j == 0:
-                    self.receive()                     # all that came before the cycle's start counts
                     self._cycle_start(k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every)
                     self.prepare_status(in_order)
                     collector.between_cycles()
-                elif read_every_event:
-                    self.receive()
                 if j in messages:
                     self.send_status(messages[j])
                 if injector is not None:
@@ -444,7 +443,6 @@ class PlantProcess:
             "safe_state_events": self.safe_state_events,
             "unknown_frames": self.book.unknown_frames,
             "diagnostic_frames": self.book.diagnostic_frames,
-            "receive_latency_us": self.book.latency_summary(),
             "loop": stats,
             "bench_stalls": self.stalls.episodes, "bench_stalls_dropped": self.stalls.dropped,
             "cpu_per_sim_s": self.cpu_figures(),
