@@ -13,7 +13,6 @@ import numpy as np
 
 from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
 from isg_hil.errors import UserError
-from isg_hil.realtime.quantiles import StreamQuantiles
 
 
 class ShellError(RuntimeError, UserError):
@@ -112,18 +111,8 @@ class MessageBook:
         self.recent: dict[str, deque] = {n: deque(maxlen=self.RECENT) for n in names}
         self.unknown_frames = 0
         self.diagnostic_frames = 0           # UDS frames between a tester and the HCU (DBC diagnostic messages)
-        self.latency = StreamQuantiles()     # wall time from the sender's timestamp to our receive
         self.last_wall: dict[str, float | None] = dict.fromkeys(names)
         self.period_error_us: dict[str, Counter] = {n: Counter() for n in names}
-
-    def on_latency(self, seconds: float) -> None:
-        self.latency.add(max(seconds, 0.0))
-
-    def latency_summary(self) -> dict:
-        if not self.latency.count:
-            return {"p50": None, "p99": None, "max": None}
-        p50, p99 = self.latency.percentiles([50, 99])
-        return {"p50": round(p50 * 1e6, 1), "p99": round(p99 * 1e6, 1), "max": round(self.latency.max * 1e6, 1)}
 
     def _seen(self, name: str, t: float) -> None:
         last = self.last[name]
