@@ -121,16 +121,19 @@ def test_the_cli_without_asammdf_says_which_extra_in_one_line(tmp_path):
                                                 "(pip install 'isg-hil[mf4]')"], proc.stderr
 
 
-def test_a_process_that_leaves_mf4_out_loads_python_can_without_asammdf():
-    """Our HCU's process (`isg-hil hcu`) writes no MF4: python-can then loads without asammdf, and
-    in that process MF4 is said to be unavailable rather than half there."""
-    code = ("import sys\nfrom isg_hil.bus import mf4\nmf4.leave_out()\nimport can, can.io.mf4\n"
-            "print(can.io.mf4.asammdf is None, 'pandas' in sys.modules, mf4.available())")
+def test_python_can_loads_without_asammdf_until_an_mf4_is_read(tmp_path):
+    """Every `isg-hil` verb defers asammdf (`mf4.defer`): python-can loads without it, and the first
+    MF4 read or written loads it, through python-can's own LogReader too."""
+    trace = synthetic_trace(tmp_path / "t.log")
+    convert_trace(trace, tmp_path / "t.mf4")
+    code = ("import sys\nfrom isg_hil.bus import mf4\nmf4.defer()\nimport can, can.io.mf4\n"
+            "print(can.io.mf4.asammdf is None, 'pandas' in sys.modules)\n"
+            f"print(mf4.available(), can.io.mf4.asammdf is not None, len(list(can.LogReader({str(tmp_path / 't.mf4')!r}))))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert proc.stdout.split() == ["True", "False", "False"], proc.stderr
-    already = "import can\nfrom isg_hil.bus import mf4\nmf4.leave_out()\nprint(mf4.available())"
+    assert proc.stdout.split() == ["True", "False", "True", "True", str(len(list(read_trace(trace))))], proc.stderr
+    already = "import can\nfrom isg_hil.bus import mf4\nmf4.defer()\nprint(mf4.available(), mf4._deferred)"
     proc = subprocess.run([sys.executable, "-c", already], capture_output=True, text=True, check=True)
-    assert proc.stdout.split() == ["True"], proc.stderr          # python-can loaded first: nothing changes
+    assert proc.stdout.split() == ["True", "False"], proc.stderr          # python-can loaded first: nothing changes
 
 
 def test_the_harness_bench_process_imports_its_entry_point_before_python_can():

@@ -18,12 +18,16 @@ it every function here is a one-line `TraceError` that names the extra.
 
 from __future__ import annotations
 
+import importlib
 import re
+import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
+
+_deferred = False           # `defer` hid asammdf from python-can
 
 MISSING = "MF4 needs asammdf: install the mf4 extra (pip install 'isg-hil[mf4]')"
 
@@ -33,6 +37,22 @@ class Mf4Unavailable(ValueError):
 
 
 def require():
+    """python-can's `can.io.mf4` with asammdf loaded (the first call after `defer` loads both), or a
+    one-line `Mf4Unavailable` when asammdf is not installed."""
+    global _deferred
+    if _deferred:
+        _deferred = False
+        if sys.modules.get("asammdf", False) is None:
+            del sys.modules["asammdf"]
+        try:
+            import asammdf  # noqa: F401
+        except ImportError:
+            raise Mf4Unavailable(MISSING) from None
+        import can.io.mf4
+
+        # its classes look asammdf up in the module's globals when used, so the ones python-can's
+        # LogReader and Logger already hold work after this too
+        importlib.reload(can.io.mf4)
     try:
         import asammdf  # noqa: F401
         from can.io import mf4
@@ -47,18 +67,19 @@ def is_mf4(path: Path) -> bool:
     return Path(path).suffix.lower() == ".mf4"
 
 
-def leave_out() -> None:
-    """Have python-can load without asammdf in a process that reads and writes no MF4 (our HCU).
+def defer() -> None:
+    """Have python-can load without asammdf until an MF4 is read or written (`require`).
 
     python-can imports asammdf, and with it pandas and canmatrix, whenever it is imported, for its
-    MF4 reader and writer, used or not: most of python-can's import time, paid at every start of the
-    process (many times over in the vcan VM's emulated CPU). python-can treats an asammdf that cannot
-    be imported as MF4 support not installed. Call it before python-can is first imported; it changes
-    nothing once python-can (or asammdf) is loaded."""
-    import sys
-
-    if "can" not in sys.modules:
-        sys.modules.setdefault("asammdf", None)        # `import asammdf` then raises ImportError
+    MF4 reader and writer, used or not: most of python-can's import time (about 0.7 s of CPU here),
+    paid at every start of a plant, HCU or `isg-hil trace` process, and many times over in the vcan
+    VM's emulated CPU. python-can treats an asammdf that cannot be imported as MF4 support not
+    installed, so `import asammdf` fails until `require` undoes this. Every `isg-hil` verb calls it
+    first; it changes nothing once python-can or asammdf is loaded."""
+    global _deferred
+    if "can" not in sys.modules and "asammdf" not in sys.modules:
+        sys.modules["asammdf"] = None                  # `import asammdf` then raises ImportError
+        _deferred = True
 
 
 def available() -> bool:

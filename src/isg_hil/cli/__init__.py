@@ -18,6 +18,7 @@ import sys
 
 from isg_hil.cli import (benchmark, compile, diag, fmu, hcu, optimal, plant, plot, replay, run, simulate, study,
                              sweep, trace)
+from isg_hil.bus import mf4
 from isg_hil.errors import UserError
 
 VERBS = (simulate, plot, sweep, study, optimal, fmu, compile, benchmark, plant, run, hcu, diag, trace, replay)
@@ -33,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    mf4.defer()                             # first: python-can loads asammdf only when an MF4 is read or written
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

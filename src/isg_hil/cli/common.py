@@ -14,14 +14,6 @@ def writes_mf4(args) -> bool:
     return bool(args.mf4) or (args.trace is not None and is_mf4(args.trace))
 
 
-def python_can_for(args) -> None:
-    """Before a bench verb imports python-can: without asammdf unless the run writes MF4 (`bus.mf4.leave_out`)."""
-    from isg_hil.bus import mf4
-
-    if not writes_mf4(args):
-        mf4.leave_out()
-
-
 def warn(text: str) -> None:
     print(f"isg-hil: warning: {text}", file=sys.stderr, flush=True)
 

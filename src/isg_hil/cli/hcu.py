@@ -51,9 +51,6 @@ def fault_memory_path(given: str | None) -> Path | None:
 
 def hcu(args) -> int:
     """Our HCU strategy as its own process."""
-    from isg_hil.bus import mf4
-
-    mf4.leave_out()                          # before python-can is imported: the HCU writes no MF4
     import can
 
     from isg_hil import config, jit, sim

@@ -16,9 +16,7 @@ def add_subparser(subparsers) -> None:
 
 
 def plant(args) -> int:
-    from isg_hil.cli.common import python_can_for, say
-
-    python_can_for(args)                     # first: before anything imports python-can
+    from isg_hil.cli.common import say
     from isg_hil.bus.embedded import embedded_port
     from isg_hil.cli.bench import finish, plant_session
 

@@ -36,9 +36,7 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from isg_hil.cli.common import python_can_for, say
-
-    python_can_for(args)                     # first: before anything imports python-can
+    from isg_hil.cli.common import say
     from isg_hil.bus.embedded import embedded_port, port_is_free
     from isg_hil.cli.bench import finish, plant_session, read_hcu_dtcs
     from isg_hil.realtime.cpu import CpuClock

@@ -312,7 +312,7 @@ class FaultInjector:
 
 def _message(**fields) -> can.Message:
     """A frame; python-can is imported at the first fault that makes one, so that the bench process
-    can load python-can without asammdf (`isg_hil.bus.mf4.leave_out`) after importing this module."""
+    can load python-can without asammdf (`isg_hil.bus.mf4.defer`) after importing this module."""
     import can
 
     return can.Message(**fields)

@@ -79,9 +79,9 @@ class _Control:
 
 def _bench_main(conn, params: BenchParams) -> None:
     """Entry point of the bench process."""
-    from isg_hil.bus.mf4 import leave_out
+    from isg_hil.bus.mf4 import defer
 
-    leave_out()                           # the bench writes a candump trace, no MF4: python-can without asammdf
+    defer()                               # the bench writes a candump trace, no MF4: python-can without asammdf
     from isg_hil import config
     from isg_hil.bus.codec import BusContract
     from isg_hil.bus.selection import open_bus
