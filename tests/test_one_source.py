@@ -173,3 +173,14 @@ def test_isg_hil_compile_leaves_nothing_for_a_plant_or_hcu_process_to_compile(tm
     assert probe.returncode == 0, probe.stderr
     stats = json.loads(probe.stdout)
     assert all(hits >= 1 and misses == 0 for hits, misses in stats.values()), stats
+
+
+def test_a_process_that_loads_the_core_leaves_scipy_linalg_unloaded_but_importable():
+    """numba's BLAS check would import scipy.linalg at the first compiled call (about 0.4 s of every
+    plant and HCU start) for linear algebra the core never does: `jit` loads numba's array maths
+    with scipy.linalg hidden, which a process that wants it still imports afterwards."""
+    probe = ("import sys\nfrom isg_hil import config, sim\nsim.compile_core(config.load_calibration())\n"
+             "print('scipy.linalg' in sys.modules)\nimport scipy.linalg\nprint(scipy.linalg.norm([3.0, 4.0]))")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    done = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=600)
+    assert done.stdout.split() == ["False", "5.0"], done.stderr[-2000:]

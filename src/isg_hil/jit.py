@@ -60,6 +60,26 @@ def _identity(function):
     return function
 
 
+def _import_numba_without_blas():
+    """numba, with its array maths loaded while scipy.linalg cannot be imported.
+
+    numba's array maths (`numba.np.arraymath`, loaded at the first compiled call) checks at import
+    whether a BLAS is there by importing scipy.linalg: about 0.4 s of CPU at every start of a plant or
+    HCU process. The check only picks BLAS or a plain loop for the inner products of compiled
+    `np.correlate` and `np.convolve`, which the core does not use; `np.dot` and `np.linalg` still
+    compile and load scipy.linalg when they do. scipy.linalg is importable again afterwards."""
+    hide = "scipy.linalg" not in sys.modules
+    if hide:
+        sys.modules["scipy.linalg"] = None               # `import scipy.linalg` then raises ImportError
+    try:
+        import numba
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if hide and sys.modules.get("scipy.linalg", False) is None:
+            del sys.modules["scipy.linalg"]
+    return numba
+
+
 def _setup():
     if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return _identity, "python"
@@ -67,7 +87,7 @@ def _setup():
     _prune(directory)
     os.environ["NUMBA_CACHE_DIR"] = str(directory)       # read by numba when it is first imported
     try:
-        import numba
+        numba = _import_numba_without_blas()
     except ImportError:
         print("isg-hil: numba is not installed: the model runs as plain Python (about 100x slower)",
               file=sys.stderr, flush=True)
