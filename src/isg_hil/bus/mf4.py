@@ -40,20 +40,15 @@ def require():
     """python-can's `can.io.mf4` with asammdf loaded (the first call after `defer` loads both), or a
     one-line `Mf4Unavailable` when asammdf is not installed."""
     global _deferred
-    if _deferred:
-        _deferred = False
-        if sys.modules.get("asammdf", False) is None:
-            del sys.modules["asammdf"]
-        try:
-            import asammdf  # noqa: F401
-        except ImportError:
-            raise Mf4Unavailable(MISSING) from None
-        import can.io.mf4
-
-        # its classes look asammdf up in the module's globals when used, so the ones python-can's
-        # LogReader and Logger already hold work after this too
-        importlib.reload(can.io.mf4)
     try:
+        if _deferred:
+            _deferred = False
+            if sys.modules.get("asammdf", False) is None:
+                del sys.modules["asammdf"]
+            if "can.io.mf4" in sys.modules:
+                # its classes look asammdf up in the module's globals when used, so the ones
+                # python-can's LogReader and Logger already hold work after this too
+                importlib.reload(sys.modules["can.io.mf4"])
         import asammdf  # noqa: F401
         from can.io import mf4
     except ImportError:
