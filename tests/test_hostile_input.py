@@ -53,8 +53,8 @@ def test_random_frames_never_crash_the_hcu_and_never_pass_unchecked(wire):
     before = CONTRACT.status_defaults()
     node.receive()
     node.step()
-    for fid, sup in node.supervisors.items():
-        codec = CONTRACT.by_id[fid]
+    for codec in CONTRACT.status:
+        fid = codec.frame_id
         good = [m for m in wire if m.arbitration_id == fid and len(m.data) == codec.length and codec.crc_ok(bytes(m.data))]
         if not good:                  # nothing passed its checks: nothing of it may have been used
             for b in codec.bindings:

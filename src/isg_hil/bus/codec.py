@@ -11,7 +11,8 @@ Frames are packed and unpacked with integer shifts (every signal is an Intel int
 which the contract checks), each value scaled as its own cantools conversion scales it: cantools'
 `Message.encode`/`decode` build dictionaries per frame and cost a real-time loop several times
 more. Packing is compiled (`isg_hil.bus.packing`: all the frames a sender sends at one instant
-in one call); unpacking is here. `tests/test_bus_contract.py` holds both to cantools' bytes and values.
+in one call), and so is unpacking (`isg_hil.bus.unpacking`, called by the receive supervision
+for a whole batch of frames). `tests/test_bus_contract.py` holds both to cantools' bytes and values.
 
 Diagnostic messages (the `DiagRequest` / `DiagResponse` message attributes, as CANdb++ marks
 them) carry ISO 15765-2 frames, not signals: they are kept apart in `BusContract.diagnostics`
@@ -32,6 +33,7 @@ import cantools
 
 from isg_hil.bus.e2e import Profile2Crc
 from isg_hil.bus.packing import FramePacker
+from isg_hil.bus.unpacking import SignalTable
 from isg_hil.errors import UserError
 from isg_hil.signals import HcuCommands, VehicleStatus
 from isg_hil.units import KMH, RPM
@@ -102,12 +104,7 @@ class MessageCodec:
         self.counter_signal = f"{self.name}_Counter"
         self.layout = [(b, *_intel_layout(message.get_signal_by_name(b.signal))) for b in bindings]
         self._packer = None                 # this message alone, made at the first encode
-        # per signal, what a decode needs in the order it needs it: a raw value becomes the DBC's
-        # physical value as every cantools conversion of a numeric signal computes it
-        # (raw * scale + offset; choices are not decoded), then the field's SI value
-        self.decoding = [(b.field, start, mask, sign, conversion.scale, conversion.offset, b.minimum, b.maximum,
-                          b.to_si, None if b.kind is float else b.kind)
-                         for b, conversion, start, mask, sign in self.layout]
+        self._table = None                  # and its signal table, at the first decode
 
     def encode(self, source, counter: int) -> bytes:
         """The frame payload for the fields of `source`, with `counter` and its CRC.
@@ -143,19 +140,11 @@ class MessageCodec:
         return True
 
     def _fields(self, payload: bytes, plausible_only: bool) -> list | None:
-        """(field, SI value) of each signal of a frame of the right length; None when
-        `plausible_only` and a signal lies outside its DBC range."""
-        bits = int.from_bytes(payload, "little")
-        fields = []
-        for field, start, mask, sign, scale, offset, minimum, maximum, to_si, kind in self.decoding:
-            raw = (bits >> start) & mask
-            if raw & sign:
-                raw -= mask + 1
-            physical = raw * scale + offset
-            if plausible_only and not minimum <= physical <= maximum:
-                return None
-            fields.append((field, physical * to_si if kind is None else kind(round(physical * to_si))))
-        return fields
+        """(field, SI value) of each signal; None when `plausible_only` and a signal lies outside
+        its DBC range (`isg_hil.bus.unpacking` decodes)."""
+        if self._table is None:
+            self._table = SignalTable([self])
+        return self._table.decode(0, payload, plausible_only)
 
     def apply_safe_values(self, target) -> None:
         for b in self.bindings:

@@ -66,6 +66,19 @@ class RelayBus(can.BusABC):
         self.offset = end
         return frames
 
+    def drain_records(self) -> bytes:
+        """`drain` as the records themselves (`bus.wire.RECORD`, whole ones only), unparsed: for a
+        node that checks and decodes a cycle's frames in one compiled call."""
+        if self.wanted is not None:
+            return b"".join(RECORD.pack(stamp, frame_id, flags, len(data), data)
+                            for stamp, frame_id, flags, data in self.drain())
+        while self._fill(0.0):
+            pass
+        end = self.offset + (len(self.buffer) - self.offset) // RECORD_SIZE * RECORD_SIZE
+        records = bytes(self.buffer[self.offset:end])
+        self.offset = end
+        return records
+
     def _write(self, record: bytes, timeout: float | None) -> None:
         view = memoryview(record)
         deadline = None if timeout is None else time.monotonic() + timeout

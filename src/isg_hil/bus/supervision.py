@@ -1,86 +1,254 @@
-"""Receive supervision of one cyclic message: alive counter, CRC, timeout (AUTOSAR E2E style).
+"""Receive supervision of cyclic messages: alive counter, CRC, range, timeout (AUTOSAR E2E style).
 
-The receiving ECU calls `frame()` for every frame of the message and `tick(dt)` once per its own
-cycle of `dt` simulated seconds. A frame counts as fresh when its CRC is right and its counter
-moved on; a message that brought no fresh frame for `timeout_cycles` of its own cycle times
-(GenMsgCycleTime) is timed out. The receiver then uses its safe state until a fresh frame arrives
-again. Time is counted in the receiver's cycles, i.e. in simulated time whatever the time scale:
-a killed sender of a 10 ms message is detected at the third 10 ms cycle without a frame.
+A receiving ECU hands every frame it reads to `Supervision.receive` and calls `tick(dt)` once per
+its own cycle of `dt` simulated seconds. A frame counts as fresh when its length and CRC are right
+and its counter moved on; a fresh frame with a signal outside its DBC range is used no more than a
+corrupt one (counted in `range_errors`). Each fresh, plausible frame's signals are decoded into
+`values`, which so hold the last valid value of every signal. A message that brought no fresh frame
+for `timeout_cycles` of its own cycle times (GenMsgCycleTime) is timed out; the receiver then uses
+its safe state until a fresh frame arrives again. Time is counted in the receiver's cycles, i.e. in
+simulated time whatever the time scale: a killed sender of a 10 ms message is detected at the
+third 10 ms cycle without a frame.
 
 `unheard` says more narrowly that no frame at all came (valid or not) for the same timeout: a
 sender that is silent, as opposed to one whose frames are corrupt (the HCU's diagnostics tell
 the two apart: lost communication vs. invalid data).
+
+A whole batch of frames, as the embedded bus carries them (`isg_hil.bus.wire` records), is checked
+and decoded in one compiled call, and all messages are ticked in another: an HCU reads about ten
+frames per cycle, and frame by frame in Python (a CRC by table, a counter, a decode) that was the
+largest part of its CPU time. The state lives in two arrays; `MessageSupervisor` is the view of one
+message's row that the diagnostics and reports read.
 """
 
 from __future__ import annotations
 
-from isg_hil.bus.codec import MessageCodec
+import numpy as np
+
 from isg_hil.bus.e2e import COUNTER_MODULO
+from isg_hil.bus.packing import MAX_LENGTH
+from isg_hil.bus.unpacking import SignalTable, unpack_signals
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE, RECORD, RECORD_SIZE
+from isg_hil.jit import compiled
+
+# columns of a message's count row (int64)
+(LAST_COUNTER, FRESH, HEARD, EVER_VALID, TIMED_OUT, TIMEOUTS, CRC_ERRORS, COUNTER_ERRORS, LOST_FRAMES,
+ LENGTH_ERRORS, RANGE_ERRORS) = range(11)
+# columns of a message's time row (float64, simulated seconds)
+TIMEOUT_S, SILENT_S, UNHEARD_S = range(3)
+# columns of a message's frame row (int64)
+LENGTH, CRC_BASE = range(2)
+STANDARD_IDS = 1 << 11
+# where a record's fields lie (`bus.wire.RECORD`)
+ID_AT, FLAGS_AT, DLC_AT, DATA_AT = 8, 12, 13, 16
+
+
+@compiled
+def receive_records(records, slot_of_id, frames, crc_tables, first, end, layout, conversion, counts, values,
+                    foreign):
+    """Check every record of `records` (uint8, whole `RECORD_SIZE` records) of a supervised message
+    (`slot_of_id`: its row, or -1) and decode each fresh one into `values`; the index of each other
+    record (another ID, a remote or error frame) goes to `foreign`. Returns how many went there."""
+    n_foreign = 0
+    for r in range(records.size // RECORD_SIZE):
+        at = r * RECORD_SIZE
+        frame_id = np.int64(0)
+        for i in range(4):
+            frame_id |= np.int64(records[at + ID_AT + i]) << np.int64(8 * i)
+        m = slot_of_id[frame_id] if frame_id < slot_of_id.size else -1
+        if m < 0 or records[at + FLAGS_AT] & (FLAG_ERROR | FLAG_REMOTE):
+            foreign[n_foreign] = r
+            n_foreign += 1
+            continue
+        counts[m, HEARD] = 1
+        length = np.int64(records[at + DLC_AT])
+        if length != frames[m, LENGTH]:
+            counts[m, LENGTH_ERRORS] += 1
+            continue
+        data = records[at + DATA_AT: at + DATA_AT + length]
+        crc = frames[m, CRC_BASE]
+        for position in range(1, length):
+            crc ^= crc_tables[m, position - 1, data[position]]
+        if data[0] != crc:
+            counts[m, CRC_ERRORS] += 1
+            continue
+        counter = np.int64(data[1]) & (COUNTER_MODULO - 1)
+        last = counts[m, LAST_COUNTER]
+        if last >= 0:
+            delta = (counter - last) % COUNTER_MODULO
+            if delta == 0:
+                counts[m, COUNTER_ERRORS] += 1
+                continue
+            counts[m, LOST_FRAMES] += delta - 1
+        counts[m, LAST_COUNTER] = counter
+        counts[m, FRESH] = 1
+        if not unpack_signals(data, first[m], end[m], layout, conversion, True, values):
+            counts[m, FRESH] = 0
+            counts[m, RANGE_ERRORS] += 1
+    return n_foreign
+
+
+@compiled
+def tick_messages(counts, times, dt, first, end, valid):
+    """One receiver cycle of `dt` s for message rows `first`..`end`-1: `valid[m]` is whether
+    message m is valid (not timed out) after it. Returns how many of them were ever valid."""
+    ever = 0
+    for m in range(first, end):
+        times[m, UNHEARD_S] = 0.0 if counts[m, HEARD] else times[m, UNHEARD_S] + dt
+        counts[m, HEARD] = 0
+        if counts[m, FRESH]:
+            times[m, SILENT_S] = 0.0
+            counts[m, FRESH] = 0
+            counts[m, EVER_VALID] = 1
+            counts[m, TIMED_OUT] = 0
+        else:
+            times[m, SILENT_S] += dt
+            if times[m, SILENT_S] >= times[m, TIMEOUT_S] and not counts[m, TIMED_OUT]:
+                counts[m, TIMED_OUT] = 1
+                if counts[m, EVER_VALID]:
+                    counts[m, TIMEOUTS] += 1
+        valid[m] = not counts[m, TIMED_OUT]
+        ever += counts[m, EVER_VALID]
+    return ever
+
+
+class Supervision:
+    """The receive supervision of the messages `codecs` (`MessageCodec`s, each with its own ID):
+    `supervisors[m]` is message m's `MessageSupervisor`, `values` (rows of `table`) the last valid
+    value of each signal, the DBC start value until a frame brought one."""
+
+    def __init__(self, codecs, timeout_cycles: int = 3, table: SignalTable | None = None):
+        self.codecs = list(codecs)
+        self.table = table if table is not None else SignalTable(self.codecs)
+        n = len(self.codecs)
+        self.slot_of_id = np.full(STANDARD_IDS, -1, dtype=np.int64)
+        for m, codec in enumerate(self.codecs):
+            self.slot_of_id[codec.frame_id] = m
+        self.frames = np.array([(c.length, c.crc.base) for c in self.codecs], dtype=np.int64).reshape(-1, 2)
+        self.crc_tables = np.zeros((n, MAX_LENGTH - 1, 256), dtype=np.int64)
+        for m, codec in enumerate(self.codecs):
+            for position, crc_table in enumerate(codec.crc.tables):
+                self.crc_tables[m, position] = crc_table
+        self.first = np.array(self.table.first, dtype=np.int64)
+        self.end = np.array(self.table.end, dtype=np.int64)
+        self.counts = np.zeros((n, 11), dtype=np.int64)
+        self.counts[:, LAST_COUNTER] = -1
+        self.counts[:, TIMED_OUT] = 1
+        self.times = np.zeros((n, 3))
+        self.times[:, TIMEOUT_S] = [timeout_cycles * c.cycle_s - 1e-9 for c in self.codecs]
+        self.times[:, SILENT_S] = self.times[:, UNHEARD_S] = self.times[:, TIMEOUT_S]   # nothing yet: not valid
+        self.values = self.table.safe_values.copy()
+        self.valid = np.zeros(n, dtype=np.bool_)
+        self.all_ever_valid = False
+        self._foreign = np.zeros(0, dtype=np.int64)
+        self.supervisors = [MessageSupervisor.row_of(self, m) for m in range(n)]
+        self.receive(b"")                 # loads (or compiles) both calls now, not in a real-time cycle
+        tick_messages(self.counts, self.times, 0.0, 0, 0, self.valid)
+
+    def receive(self, records: bytes) -> np.ndarray:
+        """Check and decode these `bus.wire` records; the indices of those that are not a data frame
+        of a supervised message, for the caller to deal with."""
+        data = np.frombuffer(records, dtype=np.uint8)
+        count = data.size // RECORD_SIZE
+        if self._foreign.size < count:
+            self._foreign = np.zeros(max(count, 2 * self._foreign.size), dtype=np.int64)
+        n = receive_records(data, self.slot_of_id, self.frames, self.crc_tables, self.first, self.end,
+                            self.table.layout, self.table.conversion, self.counts, self.values, self._foreign)
+        return self._foreign[:n]
+
+    def receive_payload(self, m: int, payload: bytes) -> None:
+        """Check and decode one data frame of message m."""
+        self.receive(RECORD.pack(0.0, self.codecs[m].frame_id, 0, len(payload), payload[:MAX_LENGTH]))
+
+    def tick(self, dt: float) -> np.ndarray:
+        """One receiver cycle of `dt` s for every message: whether each is valid (not timed out).
+        `all_ever_valid` then says whether every message has been valid at least once."""
+        self.all_ever_valid = tick_messages(self.counts, self.times, dt, 0, len(self.codecs), self.valid) == len(self.codecs)
+        return self.valid
 
 
 class MessageSupervisor:
-    def __init__(self, codec: MessageCodec, timeout_cycles: int = 3):
+    """The receive supervision of one message: `MessageSupervisor(codec)` on its own, or row m of a
+    `Supervision` (`Supervision.supervisors[m]`)."""
+
+    def __init__(self, codec, timeout_cycles: int = 3):
+        self._of, self._m = Supervision([codec], timeout_cycles), 0
         self.codec = codec
-        self.timeout_s = timeout_cycles * codec.cycle_s - 1e-9
-        self.last_counter: int | None = None
-        self.fresh = False
-        self.silent_s = self.timeout_s          # nothing received yet: not valid
-        self.ever_valid = False
-        self.timed_out = True
-        self.timeouts = 0                       # timeout events (valid -> timed out)
-        self.crc_errors = 0
-        self.counter_errors = 0                 # repeated counter (frozen sender)
-        self.lost_frames = 0                    # counter jumps (frames lost in between)
-        self.length_errors = 0
-        self.range_errors = 0                   # E2E-valid frames with a signal outside its DBC range
-        self.heard = False                      # a frame of any kind since the last tick
-        self.unheard_s = self.timeout_s         # time without any frame
+
+    @classmethod
+    def row_of(cls, supervision: Supervision, m: int) -> "MessageSupervisor":
+        view = cls.__new__(cls)
+        view._of, view._m, view.codec = supervision, m, supervision.codecs[m]
+        return view
 
     def frame(self, payload: bytes) -> bool:
-        """Check one received frame; True when it is fresh and may be used."""
-        self.heard = True
-        if len(payload) != self.codec.length:
-            self.length_errors += 1
-            return False
-        if payload[0] != self.codec.crc(payload):          # `crc_ok` without its length check, done above
-            self.crc_errors += 1
-            return False
-        counter = self.codec.counter(payload)
-        if self.last_counter is not None:
-            delta = (counter - self.last_counter) % COUNTER_MODULO
-            if delta == 0:
-                self.counter_errors += 1
-                return False
-            self.lost_frames += delta - 1
-        self.last_counter = counter
-        self.fresh = True
-        return True
-
-    def implausible(self) -> None:
-        """The frame just accepted by `frame()` carried a value outside its range: do not use it."""
-        self.fresh = False
-        self.range_errors += 1
+        """Check one received frame (and decode it into the supervision's `values` if fresh and in
+        range); True when its length, CRC and counter are right."""
+        before = self.e2e_errors
+        self._of.receive_payload(self._m, payload)
+        return self.e2e_errors == before
 
     def tick(self, dt: float) -> bool:
         """Once per receiver cycle of `dt` s: True while the message is valid (not timed out)."""
-        self.unheard_s, self.heard = (0.0 if self.heard else self.unheard_s + dt), False
-        if self.fresh:
-            self.silent_s, self.fresh = 0.0, False
-            self.ever_valid = True
-            self.timed_out = False
-        else:
-            self.silent_s += dt
-            if self.silent_s >= self.timeout_s and not self.timed_out:
-                self.timed_out = True
-                if self.ever_valid:
-                    self.timeouts += 1
-        return not self.timed_out
+        tick_messages(self._of.counts, self._of.times, dt, self._m, self._m + 1, self._of.valid)
+        return bool(self._of.valid[self._m])
+
+    def _count(self, column: int) -> int:
+        return int(self._of.counts[self._m, column])
+
+    @property
+    def last_counter(self) -> int | None:
+        counter = self._count(LAST_COUNTER)
+        return None if counter < 0 else counter
+
+    @property
+    def ever_valid(self) -> bool:
+        return bool(self._count(EVER_VALID))
+
+    @property
+    def timed_out(self) -> bool:
+        return bool(self._count(TIMED_OUT))
+
+    @property
+    def timeouts(self) -> int:
+        """Timeout events (valid -> timed out)."""
+        return self._count(TIMEOUTS)
+
+    @property
+    def crc_errors(self) -> int:
+        return self._count(CRC_ERRORS)
+
+    @property
+    def counter_errors(self) -> int:
+        """Repeated counters (a frozen sender)."""
+        return self._count(COUNTER_ERRORS)
+
+    @property
+    def lost_frames(self) -> int:
+        """Counter jumps (frames lost in between)."""
+        return self._count(LOST_FRAMES)
+
+    @property
+    def length_errors(self) -> int:
+        return self._count(LENGTH_ERRORS)
+
+    @property
+    def range_errors(self) -> int:
+        """E2E-valid frames with a signal outside its DBC range."""
+        return self._count(RANGE_ERRORS)
+
+    @property
+    def e2e_errors(self) -> int:
+        row = self._of.counts[self._m]
+        return int(row[CRC_ERRORS] + row[COUNTER_ERRORS] + row[LENGTH_ERRORS])
+
+    @property
+    def silent_s(self) -> float:
+        """Simulated time since the last fresh frame was used (0.0 in the cycle that used one)."""
+        return float(self._of.times[self._m, SILENT_S])
 
     @property
     def unheard(self) -> bool:
         """No frame at all (valid or not) for the timeout."""
-        return self.unheard_s >= self.timeout_s
-
-    @property
-    def e2e_errors(self) -> int:
-        return self.crc_errors + self.counter_errors + self.length_errors
+        times = self._of.times[self._m]
+        return bool(times[UNHEARD_S] >= times[TIMEOUT_S])

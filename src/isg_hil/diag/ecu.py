@@ -54,8 +54,10 @@ class DiagnosticServer:
     def on_frame(self, msg: can.Message) -> None:
         self.transport.on_frame(msg)
 
-    def cycle(self, supervisors, status, commands, established: bool, flags: int, cycles: int) -> None:
-        self.monitors.run(self.memory, supervisors, status, commands, established)
+    def cycle(self, supervision, status, commands, established: bool, flags: int, cycles: int) -> None:
+        """One HCU cycle: the monitors on the status messages' `supervision` (`bus.supervision`),
+        then the UDS requests that came."""
+        self.monitors.run(self.memory, supervision, status, commands, established)
         self.live_values = {
             dids.SOC: status.soc, dids.ENGINE_MODE: int(commands.engine_mode) if commands else 0,
             dids.ISG_MODE: int(commands.isg_mode) if commands else 0, dids.STRATEGY: self.strategy_code,

@@ -22,7 +22,8 @@ Monitors whose input was not there this cycle report nothing (the test did not r
 from __future__ import annotations
 
 from isg_hil.bus.codec import BusContract
-from isg_hil.bus.supervision import MessageSupervisor
+from isg_hil.bus.supervision import (COUNTER_ERRORS, CRC_ERRORS, EVER_VALID, LENGTH_ERRORS, RANGE_ERRORS, SILENT_S,
+                                     TIMEOUT_S, UNHEARD_S, Supervision)
 from isg_hil.config import HcuDiagnostics
 from isg_hil.diag.dtc import PEER_CODES, FaultMemory
 
@@ -73,28 +74,32 @@ class Monitors:
         self.peers = [_Peer(node, frame_ids) for node, frame_ids in by_sender.items()]
         self.bms_status = [c.frame_id for c in contract.status if "soc" in {b.field for b in c.bindings}]
         self.soc_low, self.soc_high = settings.soc_window.low, settings.soc_window.high
-        self._supervisors: dict | None = None
-        self._by_peer: list[list[MessageSupervisor]] = []
-        self._bms: list[MessageSupervisor] = []
+        self._supervision: Supervision | None = None
+        self._by_peer: list[list[int]] = []      # per peer, the supervision rows of its messages
+        self._bms: list[int] = []
 
-    def run(self, memory: FaultMemory, supervisors: dict[int, MessageSupervisor], status, commands,
-            established: bool) -> None:
+    def run(self, memory: FaultMemory, supervision: Supervision, status, commands, established: bool) -> None:
         report = memory.report
-        if supervisors is not self._supervisors:          # new ones at each (re)start of the HCU
-            self._supervisors = supervisors
-            self._by_peer = [[supervisors[f] for f in peer.frame_ids] for peer in self.peers]
-            self._bms = [supervisors[f] for f in self.bms_status]
-        silent = [any(s.unheard for s in sups) for sups in self._by_peer]
+        if supervision is not self._supervision:          # a new one at each (re)start of the HCU
+            self._supervision = supervision
+            row = {codec.frame_id: m for m, codec in enumerate(supervision.codecs)}
+            self._by_peer = [[row[f] for f in peer.frame_ids] for peer in self.peers]
+            self._bms = [row[f] for f in self.bms_status]
+        counts, times = supervision.counts.tolist(), supervision.times.tolist()     # read once, as plain lists
+        # a valid frame was used this cycle
+        used = [times[m][SILENT_S] == 0.0 and counts[m][EVER_VALID] == 1 for m in range(len(counts))]
+        silent = [any(times[m][UNHEARD_S] >= times[m][TIMEOUT_S] for m in rows) for rows in self._by_peer]
         awake = silent.count(False)
-        for peer, sups, peer_silent in zip(self.peers, self._by_peer, silent):
+        for peer, rows, peer_silent in zip(self.peers, self._by_peer, silent):
             if established and awake - (not peer_silent) > 0:
                 report(peer.lost, peer_silent)
-            fresh = [s.silent_s == 0.0 and s.ever_valid for s in sups]      # a valid frame used this cycle
-            for counts, totals in ((peer.e2e, [s.e2e_errors for s in sups]), (peer.range, [s.range_errors for s in sups])):
-                failed = counts.result(totals, fresh)
+            fresh = [used[m] for m in rows]
+            e2e = [counts[m][CRC_ERRORS] + counts[m][COUNTER_ERRORS] + counts[m][LENGTH_ERRORS] for m in rows]
+            for monitor, totals in ((peer.e2e, e2e), (peer.range, [counts[m][RANGE_ERRORS] for m in rows])):
+                failed = monitor.result(totals, fresh)
                 if failed is not None:
-                    report(counts.monitor, failed)
-        if any(s.silent_s == 0.0 and s.ever_valid for s in self._bms):
+                    report(monitor.monitor, failed)
+        if any(used[m] for m in self._bms):
             report("soc:low", status.soc <= self.soc_low)
             report("soc:high", status.soc >= self.soc_high)
             if commands is not None:

@@ -11,7 +11,7 @@ from collections import Counter, deque
 import can
 import numpy as np
 
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, RECORD
 from isg_hil.errors import UserError
 
 
@@ -81,6 +81,15 @@ def drain(bus: can.BusABC) -> list[tuple[float, int, int, bytes]]:
         data = bytes(msg.dlc) if msg.is_remote_frame else bytes(msg.data)     # as the embedded bus: DLC zero bytes
         frames.append((msg.timestamp, msg.arbitration_id, flags, data))
     return frames
+
+
+def drain_records(bus: can.BusABC) -> bytes:
+    """`drain` as `bus.wire` records, one after the other: the embedded bus's own bytes, else
+    packed from `drain`."""
+    raw = getattr(bus, "drain_records", None)
+    if raw is not None:
+        return raw()
+    return b"".join(RECORD.pack(stamp, frame_id, flags, len(data), data) for stamp, frame_id, flags, data in drain(bus))
 
 
 def message_of(stamp: float, frame_id: int, flags: int, data: bytes) -> can.Message:

@@ -25,12 +25,13 @@ import can
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.packing import FramePacker
-from isg_hil.bus.supervision import MessageSupervisor
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE
+from isg_hil.bus.supervision import Supervision
+from isg_hil.bus.unpacking import SignalTable
+from isg_hil.bus.wire import RECORD, RECORD_SIZE
 from isg_hil.realtime import EventClock
 from isg_hil.realtime.loop import HeldCollector, try_realtime_priority
-from isg_hil.shell.common import ShellError, StopFlag, drain, message_of, send_payloads
-from isg_hil.signals import IsgMode
+from isg_hil.shell.common import ShellError, StopFlag, drain_records, message_of, send_payloads
+from isg_hil.signals import IsgMode, VehicleStatus
 from isg_hil.sim import Hcu
 
 ISG_NEEDS = ("EMS", "MCU", "BMS")     # senders without whose status the ISG is switched off
@@ -48,7 +49,9 @@ class HcuNode:
         self.timeout_cycles = timeout_cycles
         self.stop = stop if stop is not None else StopFlag()
         self.status_by_id = {c.frame_id: c for c in contract.status}
-        self.isg_needs = [c.frame_id for c in contract.status if c.sender in ISG_NEEDS]
+        self.isg_needs = [m for m, c in enumerate(contract.status) if c.sender in ISG_NEEDS]
+        self.status_table = SignalTable(contract.status)
+        self.status_rows, self.status_whole = self.status_table.rows(VehicleStatus.__slots__)
         self.command_packer = FramePacker(contract.commands)
         self.command_ids = [c.frame_id for c in contract.commands]
         self.command_indices = list(range(len(contract.commands)))
@@ -62,37 +65,41 @@ class HcuNode:
 
     def power_up(self) -> None:
         """The state of a freshly started HCU: defaults, no peer heard, counters from zero."""
-        self.status = self.contract.status_defaults()
-        self.supervisors = {c.frame_id: MessageSupervisor(c, self.timeout_cycles) for c in self.contract.status}
+        self.supervision = Supervision(self.contract.status, self.timeout_cycles, self.status_table)
+        self.status = self.decoded_status()
         self.counters = {c.frame_id: 0 for c in self.contract.commands}
         self.last_cmd = None
         self.cycles_since_start = 0
 
     def receive(self) -> None:
+        """Check and decode every status frame the bus holds (one compiled call); a UDS frame goes
+        to the diagnostic server."""
         try:
-            frames = drain(self.bus)
+            records = drain_records(self.bus)
         except Exception as exc:  # each backend has its own way to say the bus is gone
             raise BusLost(f"the bus {self.bus.channel_info} went away: {exc}") from None
-        status_by_id, supervisors, status = self.status_by_id, self.supervisors, self.status
-        for stamp, frame_id, flags, payload in frames:
-            codec = status_by_id.get(frame_id)
-            if codec is None or flags & (FLAG_ERROR | FLAG_REMOTE):
-                if self.diag is not None and self.diag.wants(frame_id):
-                    self.diag.on_frame(message_of(stamp, frame_id, flags, payload))
-                continue
-            supervisor = supervisors[frame_id]
-            if supervisor.frame(payload) and not codec.decode_plausible_into(payload, status):
-                supervisor.implausible()
+        for r in self.supervision.receive(records):
+            stamp, frame_id, flags, dlc, data = RECORD.unpack_from(records, r * RECORD_SIZE)
+            if self.diag is not None and self.diag.wants(frame_id):
+                self.diag.on_frame(message_of(stamp, frame_id, flags, data[:dlc]))
+
+    def decoded_status(self) -> VehicleStatus:
+        """The last valid value of every status signal (the DBC start value before the first)."""
+        values = self.supervision.values[self.status_rows].tolist()
+        for i, kind in self.status_whole:
+            values[i] = kind(values[i])
+        return VehicleStatus(*values)
 
     def step(self) -> bool:
         """One HCU cycle; False while it is still waiting for its peers."""
         self.receive()
-        valid = {fid: sup.tick(self.cycle_s) for fid, sup in self.supervisors.items()}
-        established = all(sup.ever_valid for sup in self.supervisors.values())
+        self.status = self.decoded_status()
+        valid = self.supervision.tick(self.cycle_s)
+        established = self.supervision.all_ever_valid
         isg_lost = established and self.control(valid)
         self.cycles_since_start += 1
         if self.diag is not None:
-            self.diag.cycle(self.supervisors, self.status, self.last_cmd, established,
+            self.diag.cycle(self.supervision, self.status, self.last_cmd, established,
                             self.degraded_flags(valid, established, isg_lost), self.cycles_since_start)
             if self.diag.server.reset_requested is not None:
                 self.diag.server.reset_requested = None
@@ -107,22 +114,24 @@ class HcuNode:
         if self.diag is not None:
             self.diag.new_operation_cycle()
 
-    def degraded_flags(self, valid: dict[int, bool], established: bool, isg_lost: bool) -> int:
+    def degraded_flags(self, valid, established: bool, isg_lost: bool) -> int:
+        """DID 0104's bits; `valid[m]`: status message m is valid."""
         from isg_hil.diag.dids import ISG_INHIBITED, PEER_BITS, WAITING_FOR_PEERS
 
         if self._peer_bits is None:
-            self._peer_bits = [(fid, 1 << PEER_BITS.index(c.sender)) for fid, c in self.status_by_id.items()
+            self._peer_bits = [(m, 1 << PEER_BITS.index(c.sender)) for m, c in enumerate(self.contract.status)
                                if c.sender in PEER_BITS]
         flags = 0 if established else WAITING_FOR_PEERS
         flags |= ISG_INHIBITED if isg_lost else 0
-        for fid, bit in self._peer_bits:
-            if not valid[fid]:
+        for m, bit in self._peer_bits:
+            if not valid[m]:
                 flags |= bit
         return flags
 
-    def control(self, valid: dict[int, bool]) -> bool:
-        """Strategy and command frames; True when the ISG was planned out (a peer it needs is lost)."""
-        isg_lost = not all(valid[fid] for fid in self.isg_needs)
+    def control(self, valid) -> bool:
+        """Strategy and command frames; True when the ISG was planned out (a peer it needs is lost).
+        `valid[m]`: status message m is valid."""
+        isg_lost = not all(valid[m] for m in self.isg_needs)
         if isg_lost:                      # plan without the ISG: the engine takes the whole demand
             self.status.isg_motor_limit = self.status.isg_generator_limit = 0.0
             self.isg_inhibited_cycles += 1
@@ -167,9 +176,10 @@ class HcuNode:
                 n += 1
 
     def report(self) -> str:
-        e2e = sum(s.e2e_errors for s in self.supervisors.values())
-        implausible = sum(s.range_errors for s in self.supervisors.values())
-        timeouts = sum(s.timeouts for s in self.supervisors.values())
+        supervisors = self.supervision.supervisors
+        e2e = sum(s.e2e_errors for s in supervisors)
+        implausible = sum(s.range_errors for s in supervisors)
+        timeouts = sum(s.timeouts for s in supervisors)
         text = (f"hcu: {self.cycles} cycles, {self.sent} frames sent, {e2e} E2E errors, "
                 f"{implausible} implausible frames, {timeouts} peer timeouts, ISG inhibited {self.isg_inhibited_cycles} cycles")
         return text + (f"\n{self.diag.report()}" if self.diag is not None else "")

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import bisect
 import math
-import operator
 import sys
 import time
 from dataclasses import dataclass
@@ -40,9 +39,9 @@ import numpy as np
 from isg_hil import config, loop, sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.packing import FramePacker
-from isg_hil.bus.supervision import MessageSupervisor
+from isg_hil.bus.supervision import Supervision
 from isg_hil.bus.trace import TraceWriter
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE, RECORD
 from isg_hil.cycles import DriveCycle
 from isg_hil.driver.scripted import NO_SCRIPT
 from isg_hil.options import RunOptions
@@ -104,14 +103,16 @@ class PlantProcess:
         self.records.params[0]["answer_delay"] = 1     # commands applied at k answer the status of k - 1 (or older)
         self.script = script                           # scripted pedals per cycle (`driver.scripted`)
         self.status = VehicleStatus()                  # what the status frames carry this cycle
-        self._command_values = operator.attrgetter(*self.records.commands.dtype.names)
-        self.cmd_safe = contract.command_defaults()
-        self.cmd_rx = contract.command_defaults()      # the latest valid value of each command
-        self.cmd = contract.command_defaults()         # what the ECUs apply this cycle
         self.commands = contract.commands
         self.command_by_id = {c.frame_id: c for c in contract.commands}
-        self.supervisors = [MessageSupervisor(c, realtime.timeout_cycles) for c in contract.commands]
-        self.supervisor_by_id = {c.frame_id: s for c, s in zip(contract.commands, self.supervisors)}
+        # the latest valid value of each command signal is `supervision.values`
+        self.supervision = Supervision(contract.commands, realtime.timeout_cycles)
+        self.supervisors = self.supervision.supervisors
+        table = self.supervision.table
+        self.command_rows, self.command_whole = table.rows(self.records.commands.dtype.names)
+        self.signals_per_command = np.diff([*table.first, table.end[-1]]) if table.first else np.zeros(0, int)
+        self.hold_last = np.array([c.hold_last_on_timeout for c in contract.commands], dtype=np.bool_)
+        self.cmd_values = table.safe_values.copy()      # what the ECUs apply this cycle, per signal row
         self.status_codecs = contract.status
         self.status_every = []
         for codec in self.status_codecs:
@@ -178,6 +179,7 @@ class PlantProcess:
             tb = self.timebase
             to_perf = tb.perf() - tb.wall()            # a frame's wall timestamp on the loop's clock
             last = clock.last
+        commands = []
         for stamp, frame_id, flags, payload in frames:
             if injector is not None and not injector.incoming_allowed():
                 continue                               # the HCU's link is cut: its frames never arrive
@@ -191,9 +193,9 @@ class PlantProcess:
                     book.unknown_frames += 1
                 continue
             book.on_received(codec.name, t if clock is None else min(clock.step_at(stamp + to_perf), last) * dt)
-            supervisor = self.supervisor_by_id[frame_id]
-            if supervisor.frame(payload) and not codec.decode_plausible_into(payload, self.cmd_rx):
-                supervisor.implausible()
+            commands.append(RECORD.pack(stamp, frame_id, flags, len(payload), payload))
+        if commands:
+            self.supervision.receive(b"".join(commands))
 
     def _due_in(self, k: int) -> tuple[list[int], dict[int, list[int]], list[int]]:
         """The event offsets (plant steps) of cycle `k`, ending with `steps_per_cycle`, the status
@@ -243,14 +245,17 @@ class PlantProcess:
 
     def supervise_commands(self) -> bool:
         """Pick, per command message, the received or the safe values; True if all are valid."""
-        all_valid = True
-        for codec, supervisor in zip(self.commands, self.supervisors):
-            valid = supervisor.tick(self.opts.cycle_s)
-            all_valid &= valid
-            source = self.cmd_rx if valid or codec.hold_last_on_timeout else self.cmd_safe
-            for b in codec.bindings:
-                setattr(self.cmd, b.field, getattr(source, b.field))
-        return all_valid
+        valid = self.supervision.tick(self.opts.cycle_s)
+        received = np.repeat(valid | self.hold_last, self.signals_per_command)
+        np.copyto(self.cmd_values, np.where(received, self.supervision.values, self.supervision.table.safe_values))
+        return bool(valid.all())
+
+    def command_record(self) -> list:
+        """This cycle's commands in the order of the commands record (`records.COMMANDS`)."""
+        values = self.cmd_values[self.command_rows].tolist()
+        for i, kind in self.command_whole:
+            values[i] = kind(values[i])
+        return values
 
     # --- the run -------------------------------------------------------------------------------
     def wait_for_hcu(self) -> None:
@@ -369,7 +374,7 @@ class PlantProcess:
             self.safe_state_s += opts.cycle_s
         if injector is not None:
             s["bms_fault_open"] = injector.contactor_open > 0
-        r.commands[0] = self._command_values(self.cmd)
+        r.commands[0] = tuple(self.command_record())
         s["commands_valid"] = not self.in_safe_state   # a learning driver learns only from the HCU's own commands
         t_model = self.timebase.perf()
         loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
