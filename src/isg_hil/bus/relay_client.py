@@ -54,8 +54,7 @@ class RelayBus(can.BusABC):
         """Every frame the socket holds now, as (timestamp, ID, flags, data) in bus order, without
         waiting and without a `can.Message` of each: what `recv(0.0)` until None would return, for
         a node that reads all its frames at its cycle (the filters apply as in `recv`)."""
-        while self._fill(0.0):
-            pass
+        self._read_all_now()
         end = self.offset + (len(self.buffer) - self.offset) // RECORD_SIZE * RECORD_SIZE
         if end == self.offset:
             return []
@@ -72,8 +71,7 @@ class RelayBus(can.BusABC):
         if self.wanted is not None:
             return b"".join(RECORD.pack(stamp, frame_id, flags, len(data), data)
                             for stamp, frame_id, flags, data in self.drain())
-        while self._fill(0.0):
-            pass
+        self._read_all_now()
         end = self.offset + (len(self.buffer) - self.offset) // RECORD_SIZE * RECORD_SIZE
         records = bytes(self.buffer[self.offset:end])
         self.offset = end
@@ -94,17 +92,17 @@ class RelayBus(can.BusABC):
             except OSError as exc:
                 raise can.CanOperationError(f"embedded bus: {exc.strerror or exc}") from None
 
-    def _fill(self, timeout: float | None) -> bool:
-        """Read what the socket has (waiting up to `timeout`); False if nothing came."""
+    def _fill(self, timeout: float | None) -> int:
+        """Read what the socket has (waiting up to `timeout`): how many bytes came (0: nothing)."""
         while True:
             try:
                 chunk = self.sock.recv(READ_CHUNK)
             except BlockingIOError:
                 if timeout == 0.0:
-                    return False
+                    return 0
                 readable, _, _ = select.select([self.sock], [], [], timeout)
                 if not readable:
-                    return False
+                    return 0
                 timeout = 0.0
                 continue
             except OSError as exc:
@@ -115,7 +113,14 @@ class RelayBus(can.BusABC):
                 del self.buffer[:self.offset]
                 self.offset = 0
             self.buffer += chunk
-            return True
+            return len(chunk)
+
+    def _read_all_now(self) -> None:
+        """Read everything the socket holds now, without waiting: a read shorter than asked for
+        found it empty (a TCP read returns all that is queued up to the size asked), which spares
+        the read that would only raise EAGAIN."""
+        while self._fill(0.0) == READ_CHUNK:
+            pass
 
     def _apply_filters(self, filters) -> None:
         """python-can's filters, applied here to each record before a Message is made of it (a

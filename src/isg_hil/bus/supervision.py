@@ -112,6 +112,20 @@ def tick_messages(counts, times, dt, first, end, valid):
     return ever
 
 
+@compiled
+def applied_values(valid, hold_last, first, end, values, safe, out):
+    """What a receiver applies, per signal row into `out`: the last valid value of a message that
+    is valid (`valid[m]`) or holds its last value when timed out (`hold_last[m]`), else the safe
+    value. Returns whether every message is valid."""
+    all_valid = True
+    for m in range(valid.size):
+        received = valid[m] or hold_last[m]
+        all_valid &= valid[m]
+        for s in range(first[m], end[m]):
+            out[s] = values[s] if received else safe[s]
+    return all_valid
+
+
 class Supervision:
     """The receive supervision of the messages `codecs` (`MessageCodec`s, each with its own ID):
     `supervisors[m]` is message m's `MessageSupervisor`, `values` (rows of `table`) the last valid
@@ -144,6 +158,7 @@ class Supervision:
         self.supervisors = [MessageSupervisor.row_of(self, m) for m in range(n)]
         self.receive(b"")                 # loads (or compiles) both calls now, not in a real-time cycle
         tick_messages(self.counts, self.times, 0.0, 0, 0, self.valid)
+        applied_values(self.valid[:0], self.valid[:0], self.first, self.end, self.values, self.values, self.values)
 
     def receive(self, records: bytes) -> np.ndarray:
         """Check and decode these `bus.wire` records; the indices of those that are not a data frame
@@ -159,6 +174,13 @@ class Supervision:
     def receive_payload(self, m: int, payload: bytes) -> None:
         """Check and decode one data frame of message m."""
         self.receive(RECORD.pack(0.0, self.codecs[m].frame_id, 0, len(payload), payload[:MAX_LENGTH]))
+
+    def applied(self, hold_last: np.ndarray, out: np.ndarray) -> bool:
+        """`applied_values` after this cycle's `tick`: into `out`, per signal row, the last valid
+        value of each valid message (or timed-out one that `hold_last`), else the DBC start value;
+        whether all messages are valid."""
+        return bool(applied_values(self.valid, hold_last, self.first, self.end, self.values, self.table.safe_values,
+                                   out))
 
     def tick(self, dt: float) -> np.ndarray:
         """One receiver cycle of `dt` s for every message: whether each is valid (not timed out).

@@ -110,7 +110,6 @@ class PlantProcess:
         self.supervisors = self.supervision.supervisors
         table = self.supervision.table
         self.command_rows, self.command_whole = table.rows(self.records.commands.dtype.names)
-        self.signals_per_command = np.diff([*table.first, table.end[-1]]) if table.first else np.zeros(0, int)
         self.hold_last = np.array([c.hold_last_on_timeout for c in contract.commands], dtype=np.bool_)
         self.cmd_values = table.safe_values.copy()      # what the ECUs apply this cycle, per signal row
         self.status_codecs = contract.status
@@ -245,10 +244,8 @@ class PlantProcess:
 
     def supervise_commands(self) -> bool:
         """Pick, per command message, the received or the safe values; True if all are valid."""
-        valid = self.supervision.tick(self.opts.cycle_s)
-        received = np.repeat(valid | self.hold_last, self.signals_per_command)
-        np.copyto(self.cmd_values, np.where(received, self.supervision.values, self.supervision.table.safe_values))
-        return bool(valid.all())
+        self.supervision.tick(self.opts.cycle_s)
+        return self.supervision.applied(self.hold_last, self.cmd_values)
 
     def command_record(self) -> list:
         """This cycle's commands in the order of the commands record (`records.COMMANDS`)."""
