@@ -9,7 +9,7 @@
 | socketcand_frames_per_s, socketcand_send_frames_per_s | raw frames from a native client to python-can's socketcand client through the relay's socketcand endpoint, and back | bus_raw_frames_per_s: the same native to native |
 | socketcand_latency_us_p50/p99 | one frame every 0.5 ms, sender's time.time() to the socketcand client's recv | embedded_latency_us_p50/p99: the same to a native client |
 | hcu_roundtrip_us_p50/p99 | a status frame out -> our HCU's next command frame back, embedded bus, 1x | - (it includes the phase of the HCU's own 10 ms cycle; bus_latency_us_* is the one-way frame latency) |
-| codec_encode_us, codec_decode_us | per frame, all 14 messages; ours clamps, counts and computes the E2E CRC (encoded as the bench does it: the status messages in one packing call, the commands in another) | cantools strict encode (no CRC) / plain decode |
+| codec_encode_us, codec_decode_us | per frame, all 14 messages; ours clamps, counts and computes the E2E CRC, and checks length, CRC, counter and range (each side's frames as the bench does it: the status messages in one packing call or one `Supervision.receive`, the commands in another) | cantools strict encode (no CRC) / plain decode (no checks) |
 | bench_{1x,10x,1x_spin}_cpu_{plant,hcu,relay} | CPU s per simulated s of each process of `isg-hil run` (NEDC from 0 s, embedded bus), from their own CPU times | bench_*_cpu_model: the compiled model's own calls in the same run (the floor) |
 | bench_*_period_error_ms_p99 | the worst status message's p99 of abs(period - GenMsgCycleTime) as its frames left | - |
 """
@@ -265,7 +265,10 @@ def bench_roundtrip(seconds: float) -> dict:
 
 def bench_codec(repeats: int) -> dict:
     from isg_hil.bus.codec import BusContract
+    from isg_hil.bus.e2e import COUNTER_MODULO
     from isg_hil.bus.packing import FramePacker
+    from isg_hil.bus.supervision import Supervision
+    from isg_hil.bus.wire import RECORD
     from isg_hil.signals import HcuCommands, VehicleStatus
 
     contract = BusContract()
@@ -297,10 +300,28 @@ def bench_codec(repeats: int) -> dict:
             best.append((time.perf_counter() - started) / (repeats * len(codecs)))
         return min(best) * 1e6
 
+    # checked (length, CRC, counter, range) and decoded as the plant and the HCU receive them: each
+    # side's frames in one call, with the counters moving on so that every frame is fresh and decoded
+    receivers = []
+    for group, source in ((contract.status, VehicleStatus()), (contract.commands, HcuCommands())):
+        batches = [b"".join(RECORD.pack(0.0, c.frame_id, 0, c.length, c.encode(source, n)) for c in group)
+                   for n in range(COUNTER_MODULO)]
+        receivers.append((Supervision(group), batches))
+
+    def per_frame_received() -> float:
+        best = []
+        for _ in range(5):
+            started = time.perf_counter()
+            for r in range(repeats):
+                for supervision, batches in receivers:
+                    supervision.receive(batches[r % COUNTER_MODULO])
+            best.append((time.perf_counter() - started) / (repeats * len(codecs)))
+        return min(best) * 1e6
+
     raw = [c.message.decode(p, decode_choices=False) for c, p in zip(codecs, payloads)]
     return {
         "codec_encode_us": per_frame_packed(),
-        "codec_decode_us": per_frame(lambda i: codecs[i].decode_into(payloads[i], sources[i])),
+        "codec_decode_us": per_frame_received(),
         "codec_baseline_strict_encode_us": per_frame(lambda i: codecs[i].message.encode(raw[i], strict=True)),
         "codec_baseline_decode_us": per_frame(lambda i: codecs[i].message.decode(payloads[i])),
     }
