@@ -21,85 +21,94 @@ Monitors whose input was not there this cycle report nothing (the test did not r
 
 from __future__ import annotations
 
+import numpy as np
+
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.supervision import (COUNTER_ERRORS, CRC_ERRORS, EVER_VALID, LENGTH_ERRORS, RANGE_ERRORS, SILENT_S,
                                      TIMEOUT_S, UNHEARD_S, Supervision)
 from isg_hil.config import HcuDiagnostics
 from isg_hil.diag.dtc import PEER_CODES, FaultMemory
+from isg_hil.jit import compiled
+
+NOT_RUN, PASSED, FAILED = -1, 0, 1       # a monitor's result in one cycle
+LOST, E2E, RANGE = range(3)             # the columns of a peer's results
 
 
-class _ErrorCounts:
-    """One e2e or range monitor of a peer, and what it remembers of each of the peer's messages."""
-
-    __slots__ = ("monitor", "seen", "bad")
-
-    def __init__(self, monitor: str, messages: int):
-        self.monitor = monitor
-        self.seen = [0] * messages          # error totals at the last cycle
-        self.bad = [False] * messages       # per message: its last event was an error
-
-    def result(self, totals: list[int], fresh: list[bool]) -> bool | None:
-        """Failed (True) in a cycle with a new error of any message; passed (False) with a fresh
-        frame once no message's last event is an error; else None (the test did not complete)."""
-        failed = False
-        for i, total in enumerate(totals):
-            if total > self.seen[i]:
-                failed = self.bad[i] = True
-            elif fresh[i]:
-                self.bad[i] = False
-            self.seen[i] = total
-        if failed:
-            return True
-        return False if True in fresh and True not in self.bad else None
+@compiled
+def peer_results(counts, times, peer_of, established, seen, bad, out):
+    """This cycle's result (NOT_RUN, PASSED or FAILED) of each peer's lost, e2e and range monitor
+    into the rows of `out`, from the supervision's arrays (`bus.supervision`); `peer_of[m]`: the
+    peer of message row m, or -1. `seen[m, k]` and `bad[m, k]` are what the e2e (k = 0) and the
+    range (k = 1) monitor remember of message m: its error total at the last cycle, and whether
+    its last event was an error. Returns per message row whether a valid frame was used this cycle."""
+    peers = out.shape[0]
+    silent = np.zeros(peers, dtype=np.bool_)
+    fresh_of = np.zeros(peers, dtype=np.bool_)
+    failed = np.zeros((peers, 2), dtype=np.bool_)
+    still_bad = np.zeros((peers, 2), dtype=np.bool_)
+    used = np.zeros(peer_of.size, dtype=np.bool_)
+    for m in range(peer_of.size):
+        used[m] = times[m, SILENT_S] == 0.0 and counts[m, EVER_VALID] == 1
+        p = peer_of[m]
+        if p < 0:
+            continue
+        silent[p] |= times[m, UNHEARD_S] >= times[m, TIMEOUT_S]
+        fresh_of[p] |= used[m]
+        totals = (counts[m, CRC_ERRORS] + counts[m, COUNTER_ERRORS] + counts[m, LENGTH_ERRORS], counts[m, RANGE_ERRORS])
+        for k in range(2):
+            if totals[k] > seen[m, k]:
+                failed[p, k] = True
+                bad[m, k] = True
+            elif used[m]:
+                bad[m, k] = False
+            seen[m, k] = totals[k]
+            still_bad[p, k] |= bad[m, k]
+    awake = peers - np.sum(silent)
+    for p in range(peers):
+        out[p, LOST] = NOT_RUN
+        if established and awake - (not silent[p]) > 0:
+            out[p, LOST] = FAILED if silent[p] else PASSED
+        for k in range(2):
+            out[p, E2E + k] = FAILED if failed[p, k] else PASSED if fresh_of[p] and not still_bad[p, k] else NOT_RUN
+    return used
 
 
 class _Peer:
-    """One sender's status messages and its three monitors."""
+    """One sender's monitors."""
 
-    __slots__ = ("frame_ids", "lost", "e2e", "range")
+    __slots__ = ("lost", "e2e", "range")
 
-    def __init__(self, node: str, frame_ids: list[int]):
-        self.frame_ids = frame_ids
-        self.lost = f"lost:{node}"
-        self.e2e = _ErrorCounts(f"e2e:{node}", len(frame_ids))
-        self.range = _ErrorCounts(f"range:{node}", len(frame_ids))
+    def __init__(self, node: str):
+        self.lost, self.e2e, self.range = f"lost:{node}", f"e2e:{node}", f"range:{node}"
 
 
 class Monitors:
     def __init__(self, contract: BusContract, settings: HcuDiagnostics):
-        by_sender: dict[str, list[int]] = {}
-        for codec in contract.status:
-            if codec.sender in PEER_CODES:
-                by_sender.setdefault(codec.sender, []).append(codec.frame_id)
-        self.peers = [_Peer(node, frame_ids) for node, frame_ids in by_sender.items()]
-        self.bms_status = [c.frame_id for c in contract.status if "soc" in {b.field for b in c.bindings}]
+        nodes = list(dict.fromkeys(c.sender for c in contract.status if c.sender in PEER_CODES))
+        self.peers = [_Peer(node) for node in nodes]
+        self.peer_of = np.array([nodes.index(c.sender) if c.sender in PEER_CODES else -1 for c in contract.status],
+                                dtype=np.int64)
+        self.bms_status = [m for m, c in enumerate(contract.status) if "soc" in {b.field for b in c.bindings}]
         self.soc_low, self.soc_high = settings.soc_window.low, settings.soc_window.high
-        self._supervision: Supervision | None = None
-        self._by_peer: list[list[int]] = []      # per peer, the supervision rows of its messages
-        self._bms: list[int] = []
+        # what the e2e and range monitors remember of each message, kept across restarts of the HCU
+        self.seen = np.zeros((len(contract.status), 2), dtype=np.int64)
+        self.bad = np.zeros((len(contract.status), 2), dtype=np.bool_)
+        self.results = np.zeros((len(self.peers), 3), dtype=np.int64)
 
     def run(self, memory: FaultMemory, supervision: Supervision, status, commands, established: bool) -> None:
+        """This cycle's test result of every monitor, into `memory`; `supervision` holds the status
+        messages in the order of the contract's."""
         report = memory.report
-        if supervision is not self._supervision:          # a new one at each (re)start of the HCU
-            self._supervision = supervision
-            row = {codec.frame_id: m for m, codec in enumerate(supervision.codecs)}
-            self._by_peer = [[row[f] for f in peer.frame_ids] for peer in self.peers]
-            self._bms = [row[f] for f in self.bms_status]
-        counts, times = supervision.counts.tolist(), supervision.times.tolist()     # read once, as plain lists
-        # a valid frame was used this cycle
-        used = [times[m][SILENT_S] == 0.0 and counts[m][EVER_VALID] == 1 for m in range(len(counts))]
-        silent = [any(times[m][UNHEARD_S] >= times[m][TIMEOUT_S] for m in rows) for rows in self._by_peer]
-        awake = silent.count(False)
-        for peer, rows, peer_silent in zip(self.peers, self._by_peer, silent):
-            if established and awake - (not peer_silent) > 0:
-                report(peer.lost, peer_silent)
-            fresh = [used[m] for m in rows]
-            e2e = [counts[m][CRC_ERRORS] + counts[m][COUNTER_ERRORS] + counts[m][LENGTH_ERRORS] for m in rows]
-            for monitor, totals in ((peer.e2e, e2e), (peer.range, [counts[m][RANGE_ERRORS] for m in rows])):
-                failed = monitor.result(totals, fresh)
-                if failed is not None:
-                    report(monitor.monitor, failed)
-        if any(used[m] for m in self._bms):
+        used = peer_results(supervision.counts, supervision.times, self.peer_of, established, self.seen, self.bad,
+                            self.results)
+        for peer, (lost, e2e, range_) in zip(self.peers, self.results.tolist()):
+            if lost != NOT_RUN:
+                report(peer.lost, lost == FAILED)
+            if e2e != NOT_RUN:
+                report(peer.e2e, e2e == FAILED)
+            if range_ != NOT_RUN:
+                report(peer.range, range_ == FAILED)
+        if any(used[m] for m in self.bms_status):
             report("soc:low", status.soc <= self.soc_low)
             report("soc:high", status.soc >= self.soc_high)
             if commands is not None:
