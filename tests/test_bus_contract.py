@@ -1,6 +1,7 @@
 """The DBC as the bus contract: it loads cleanly, every field rides on a signal, E2E works."""
 
 import dataclasses
+import re
 import subprocess
 import sys
 import warnings
@@ -133,6 +134,16 @@ def test_a_dbc_without_the_e2e_layout_is_refused(tmp_path):
     path.write_text(text)
     with pytest.raises(ContractError, match="EMS_Status_Counter at bit 8, 4 bits"):
         BusContract(path)
+
+
+def test_a_message_with_an_extended_frame_id_is_refused(tmp_path):
+    extended = str(0x80000000 | 192)             # the DBC's mark of a 29-bit ID on EMS_Status (192)
+    text = re.sub(r"\b(BO_|SG_|VAL_) 192 ", rf"\1 {extended} ", default_dbc().read_text())
+    path = tmp_path / "x.dbc"
+    path.write_text(text)
+    with pytest.raises(ContractError, match="EMS_Status: has an extended") as err:
+        BusContract(path)
+    assert "\n" not in str(err.value)
 
 
 def _fields_from(codec, data, target=None):

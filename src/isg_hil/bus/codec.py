@@ -232,6 +232,9 @@ class BusContract:
 
     def _bind(self, message, field_types: dict, owner: str, seen: dict) -> MessageCodec:
         where = f"{self.path}: message {message.name}"
+        if message.is_extended_frame:
+            raise ContractError(f"{where}: has an extended (29-bit) frame ID; the bus contract's messages "
+                                "use standard 11-bit IDs")
         if len(message.senders) != 1:
             raise ContractError(f"{where}: needs exactly one sender, has {message.senders or 'none'}")
         if not message.cycle_time:
