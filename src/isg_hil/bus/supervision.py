@@ -33,9 +33,9 @@ from isg_hil.jit import compiled
 
 # columns of a message's count row (int64)
 (LAST_COUNTER, FRESH, HEARD, EVER_VALID, TIMED_OUT, TIMEOUTS, CRC_ERRORS, COUNTER_ERRORS, LOST_FRAMES,
- LENGTH_ERRORS, RANGE_ERRORS) = range(11)
+ LENGTH_ERRORS, RANGE_ERRORS) = range(COUNT_COLUMNS := 11)
 # columns of a message's time row (float64, simulated seconds)
-TIMEOUT_S, SILENT_S, UNHEARD_S = range(3)
+TIMEOUT_S, SILENT_S, UNHEARD_S = range(TIME_COLUMNS := 3)
 # columns of a message's frame row (int64)
 LENGTH, CRC_BASE = range(2)
 STANDARD_IDS = 1 << 11
@@ -145,10 +145,10 @@ class Supervision:
                 self.crc_tables[m, position] = crc_table
         self.first = np.array(self.table.first, dtype=np.int64)
         self.end = np.array(self.table.end, dtype=np.int64)
-        self.counts = np.zeros((n, 11), dtype=np.int64)
+        self.counts = np.zeros((n, COUNT_COLUMNS), dtype=np.int64)
         self.counts[:, LAST_COUNTER] = -1
         self.counts[:, TIMED_OUT] = 1
-        self.times = np.zeros((n, 3))
+        self.times = np.zeros((n, TIME_COLUMNS))
         self.times[:, TIMEOUT_S] = [timeout_cycles * c.cycle_s - 1e-9 for c in self.codecs]
         self.times[:, SILENT_S] = self.times[:, UNHEARD_S] = self.times[:, TIMEOUT_S]   # nothing yet: not valid
         self.values = self.table.safe_values.copy()

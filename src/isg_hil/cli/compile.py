@@ -21,13 +21,19 @@ def compile_core(args) -> int:
     from isg_hil import config, jit, sim
     from isg_hil.bus.codec import BusContract
     from isg_hil.bus.packing import FramePacker
+    from isg_hil.bus.supervision import Supervision
+    from isg_hil.diag.monitors import Monitors
 
     if not jit.ENABLED:
         print("isg-hil: the model runs as plain Python here: nothing to compile", file=sys.stderr)
         return 0
     started = time.perf_counter()
     sim.compile_core(config.load_calibration(args.ecus))
-    FramePacker(BusContract(None).commands)          # and the frame packing the plant and the HCU encode with
+    # and what the plant and the HCU compile beside it: frame packing, receive supervision, DTC monitors
+    contract = BusContract(None)
+    FramePacker(contract.commands)
+    Supervision(contract.status)
+    Monitors(contract, config.load_table(args.ecus, "hcu", "diagnostics", config.HcuDiagnostics))
     seconds = time.perf_counter() - started
     print(f"isg-hil: model core ready in {seconds:.1f} s (numba cache {jit.cache_dir(jit.source_digest())})",
           file=sys.stderr)

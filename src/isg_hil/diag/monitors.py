@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from isg_hil.bus.codec import BusContract
-from isg_hil.bus.supervision import (COUNTER_ERRORS, CRC_ERRORS, EVER_VALID, LENGTH_ERRORS, RANGE_ERRORS, SILENT_S,
-                                     TIMEOUT_S, UNHEARD_S, Supervision)
+from isg_hil.bus.supervision import (COUNT_COLUMNS, COUNTER_ERRORS, CRC_ERRORS, EVER_VALID, LENGTH_ERRORS,
+                                     RANGE_ERRORS, SILENT_S, TIME_COLUMNS, TIMEOUT_S, UNHEARD_S, Supervision)
 from isg_hil.config import HcuDiagnostics
 from isg_hil.diag.dtc import PEER_CODES, FaultMemory
 from isg_hil.jit import compiled
@@ -94,6 +94,9 @@ class Monitors:
         self.seen = np.zeros((len(contract.status), 2), dtype=np.int64)
         self.bad = np.zeros((len(contract.status), 2), dtype=np.bool_)
         self.results = np.zeros((len(self.peers), 3), dtype=np.int64)
+        nothing = np.zeros(0, dtype=np.int64)          # loads (or compiles) it now, not in a real-time cycle
+        peer_results(np.zeros((0, COUNT_COLUMNS), dtype=np.int64), np.zeros((0, TIME_COLUMNS)), nothing, False, self.seen[:0], self.bad[:0],
+                     self.results[:0])
 
     def run(self, memory: FaultMemory, supervision: Supervision, status, commands, established: bool) -> None:
         """This cycle's test result of every monitor, into `memory`; `supervision` holds the status

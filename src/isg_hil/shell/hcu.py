@@ -1,7 +1,8 @@
 """The HCU process: our HCU strategy behind a `can.Bus`, knowing the car only through frames.
 
 Every HCU cycle (10 ms of simulated time, 10 ms / K of wall time): drain the bus, check each
-status frame (CRC, alive counter) and decode the fresh ones into `VehicleStatus`; supervise each
+status frame (length, CRC, alive counter, range) and decode the fresh ones, all in one compiled
+call (`isg_hil.bus.supervision`), into the `VehicleStatus` of the last valid values; supervise each
 status message (3 cycles without a fresh frame: timed out); run the strategy (`sim.Hcu`: the
 compiled `hcu_step` a sweep runs, on the status record); encode the four command messages with
 their counters and CRCs and send them.

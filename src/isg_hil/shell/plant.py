@@ -49,7 +49,7 @@ from isg_hil.realtime import EventClock, SystemTimebase
 from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.loop import HeldCollector, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
-from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain, frame, message_of, send_frames
+from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain_records, frame, message_of, send_frames
 from isg_hil.signals import VehicleStatus
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (docs/bus.md)
@@ -170,20 +170,18 @@ class PlantProcess:
         range) and filed with the plant step it arrived in, from its timestamp, on `clock`'s step
         grid (without a clock: the current step)."""
         trace, book, injector = self.trace, self.book, self.injector
-        frames = drain(self.bus)
-        if not frames:
-            return
+        records = drain_records(self.bus)
+        if not records or (injector is not None and not injector.incoming_allowed()):
+            return                                     # nothing, or the HCU's link is cut: its frames never arrive
+        self.supervision.receive(records)              # the command frames, checked and decoded at once
         t, dt = self.t, self.opts.dt
         if clock is not None:
             tb = self.timebase
             to_perf = tb.perf() - tb.wall()            # a frame's wall timestamp on the loop's clock
             last = clock.last
-        commands = []
-        for stamp, frame_id, flags, payload in frames:
-            if injector is not None and not injector.incoming_allowed():
-                continue                               # the HCU's link is cut: its frames never arrive
+        for stamp, frame_id, flags, dlc, data in RECORD.iter_unpack(records):
             if trace is not None:
-                trace.write(message_of(stamp, frame_id, flags, payload))
+                trace.write(message_of(stamp, frame_id, flags, data[:dlc]))
             codec = self.command_by_id.get(frame_id)
             if codec is None or flags & (FLAG_ERROR | FLAG_REMOTE):
                 if frame_id in self.contract.diagnostic_names:
@@ -192,9 +190,6 @@ class PlantProcess:
                     book.unknown_frames += 1
                 continue
             book.on_received(codec.name, t if clock is None else min(clock.step_at(stamp + to_perf), last) * dt)
-            commands.append(RECORD.pack(stamp, frame_id, flags, len(payload), payload))
-        if commands:
-            self.supervision.receive(b"".join(commands))
 
     def _due_in(self, k: int) -> tuple[list[int], dict[int, list[int]], list[int]]:
         """The event offsets (plant steps) of cycle `k`, ending with `steps_per_cycle`, the status
