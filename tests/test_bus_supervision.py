@@ -98,7 +98,6 @@ def test_one_batch_of_records_checks_each_frame_and_decodes_only_the_fresh_plaus
     assert (m.e2e_errors, m.range_errors) == (0, 1)
     expected = VehicleStatus()
     ems.decode_into(later, expected)
-    rows, _ = sup.table.rows(["engine_speed", "isg_speed"])
-    assert sup.values[rows].tolist() == [expected.engine_speed, CONTRACT.status_defaults().isg_speed]
+    assert sup.table.reader(["engine_speed", "isg_speed"])(sup.values) == [expected.engine_speed, CONTRACT.status_defaults().isg_speed]
     valid = sup.tick(DT)
     assert valid[m_ems] and not valid[m_mcu]                        # the implausible frame is not used

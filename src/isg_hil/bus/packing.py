@@ -69,6 +69,15 @@ def pack_frames(values, signals, messages, crc_tables, chosen, counters, out):
     return -1
 
 
+def crc_tables(codecs) -> np.ndarray:
+    """[m, position - 1, byte]: the CRC term of `byte` at payload `position` of message m (`Profile2Crc`)."""
+    tables = np.zeros((len(codecs), MAX_LENGTH - 1, 256), dtype=np.int64)
+    for m, codec in enumerate(codecs):
+        for position, table in enumerate(codec.crc.tables):
+            tables[m, position] = table
+    return tables
+
+
 class FramePacker:
     """The messages `codecs` (`MessageCodec`s whose fields all belong to one dataclass), encoded by
     `encode(source, chosen, counters)` in one call."""
@@ -86,10 +95,7 @@ class FramePacker:
             message_rows.append((first, len(rows), codec.length, codec.crc.base))
         self.signals = np.array(rows, dtype=np.float64).reshape(-1, 8)
         self.messages = np.array(message_rows, dtype=np.int64).reshape(-1, 4)
-        self.crc_tables = np.zeros((len(self.codecs), MAX_LENGTH - 1, 256), dtype=np.int64)
-        for m, codec in enumerate(self.codecs):
-            for position, table in enumerate(codec.crc.tables):
-                self.crc_tables[m, position] = table
+        self.crc_tables = crc_tables(self.codecs)
         self.names = names
         self.lengths = [codec.length for codec in self.codecs]
         fields = [field for _, _, field in names]

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from isg_hil.bus.e2e import COUNTER_MODULO
-from isg_hil.bus.packing import MAX_LENGTH
+from isg_hil.bus.packing import MAX_LENGTH, crc_tables
 from isg_hil.bus.unpacking import SignalTable, unpack_signals
 from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE, RECORD, RECORD_SIZE
 from isg_hil.jit import compiled
@@ -139,10 +139,7 @@ class Supervision:
         for m, codec in enumerate(self.codecs):
             self.slot_of_id[codec.frame_id] = m
         self.frames = np.array([(c.length, c.crc.base) for c in self.codecs], dtype=np.int64).reshape(-1, 2)
-        self.crc_tables = np.zeros((n, MAX_LENGTH - 1, 256), dtype=np.int64)
-        for m, codec in enumerate(self.codecs):
-            for position, crc_table in enumerate(codec.crc.tables):
-                self.crc_tables[m, position] = crc_table
+        self.crc_tables = crc_tables(self.codecs)
         self.first = np.array(self.table.first, dtype=np.int64)
         self.end = np.array(self.table.end, dtype=np.int64)
         self.counts = np.zeros((n, COUNT_COLUMNS), dtype=np.int64)
@@ -189,6 +186,11 @@ class Supervision:
         return self.valid
 
 
+def _column(column: int, kind: type, doc: str | None = None) -> property:
+    """A `MessageSupervisor` property: its message's count in `column`, as `kind`."""
+    return property(lambda view: kind(view._of.counts[view._m, column]), doc=doc)
+
+
 class MessageSupervisor:
     """The receive supervision of one message: `MessageSupervisor(codec)` on its own, or row m of a
     `Supervision` (`Supervision.supervisors[m]`)."""
@@ -215,49 +217,19 @@ class MessageSupervisor:
         tick_messages(self._of.counts, self._of.times, dt, self._m, self._m + 1, self._of.valid)
         return bool(self._of.valid[self._m])
 
-    def _count(self, column: int) -> int:
-        return int(self._of.counts[self._m, column])
-
     @property
     def last_counter(self) -> int | None:
-        counter = self._count(LAST_COUNTER)
+        counter = int(self._of.counts[self._m, LAST_COUNTER])
         return None if counter < 0 else counter
 
-    @property
-    def ever_valid(self) -> bool:
-        return bool(self._count(EVER_VALID))
-
-    @property
-    def timed_out(self) -> bool:
-        return bool(self._count(TIMED_OUT))
-
-    @property
-    def timeouts(self) -> int:
-        """Timeout events (valid -> timed out)."""
-        return self._count(TIMEOUTS)
-
-    @property
-    def crc_errors(self) -> int:
-        return self._count(CRC_ERRORS)
-
-    @property
-    def counter_errors(self) -> int:
-        """Repeated counters (a frozen sender)."""
-        return self._count(COUNTER_ERRORS)
-
-    @property
-    def lost_frames(self) -> int:
-        """Counter jumps (frames lost in between)."""
-        return self._count(LOST_FRAMES)
-
-    @property
-    def length_errors(self) -> int:
-        return self._count(LENGTH_ERRORS)
-
-    @property
-    def range_errors(self) -> int:
-        """E2E-valid frames with a signal outside its DBC range."""
-        return self._count(RANGE_ERRORS)
+    ever_valid = _column(EVER_VALID, bool)
+    timed_out = _column(TIMED_OUT, bool)
+    timeouts = _column(TIMEOUTS, int, "Timeout events (valid -> timed out).")
+    crc_errors = _column(CRC_ERRORS, int)
+    counter_errors = _column(COUNTER_ERRORS, int, "Repeated counters (a frozen sender).")
+    lost_frames = _column(LOST_FRAMES, int, "Counter jumps (frames lost in between).")
+    length_errors = _column(LENGTH_ERRORS, int)
+    range_errors = _column(RANGE_ERRORS, int, "E2E-valid frames with a signal outside its DBC range.")
 
     @property
     def e2e_errors(self) -> int:

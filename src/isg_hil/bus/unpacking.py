@@ -70,12 +70,19 @@ class SignalTable:
                                      for codec in codecs for b in codec.bindings], dtype=np.float64)
         self.row_of = {field: s for s, field in enumerate(self.fields)}
 
-    def rows(self, names) -> tuple[np.ndarray, list[tuple[int, type]]]:
-        """The rows carrying fields `names`, in that order, and (position, int or bool) of each of
-        them that is not a float: `values[rows].tolist()` with those converted gives the fields' values."""
+    def reader(self, names):
+        """`read(values) -> list`: the values of fields `names`, in that order, from `values` (one
+        per row of this table), each as its field's type (float, int or bool)."""
         rows = np.array([self.row_of[n] for n in names], dtype=np.int64)
         whole = [(i, self.kinds[s]) for i, s in enumerate(rows) if self.kinds[s] is not float]
-        return rows, whole
+
+        def read(values: np.ndarray) -> list:
+            out = values[rows].tolist()
+            for i, kind in whole:
+                out[i] = kind(out[i])
+            return out
+
+        return read
 
     def decode(self, m: int, payload: bytes, check_range: bool) -> list[tuple[str, object]] | None:
         """(field, SI value) of each signal of message m in `payload`; None when `check_range` and

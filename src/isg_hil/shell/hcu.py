@@ -49,10 +49,9 @@ class HcuNode:
         self.cycle_s, self.time_scale = cycle_s, time_scale
         self.timeout_cycles = timeout_cycles
         self.stop = stop if stop is not None else StopFlag()
-        self.status_by_id = {c.frame_id: c for c in contract.status}
         self.isg_needs = [m for m, c in enumerate(contract.status) if c.sender in ISG_NEEDS]
         self.status_table = SignalTable(contract.status)
-        self.status_rows, self.status_whole = self.status_table.rows(VehicleStatus.__slots__)
+        self.read_status = self.status_table.reader(VehicleStatus.__slots__)
         self.command_packer = FramePacker(contract.commands)
         self.command_ids = [c.frame_id for c in contract.commands]
         self.command_indices = list(range(len(contract.commands)))
@@ -86,10 +85,7 @@ class HcuNode:
 
     def decoded_status(self) -> VehicleStatus:
         """The last valid value of every status signal (the DBC start value before the first)."""
-        values = self.supervision.values[self.status_rows].tolist()
-        for i, kind in self.status_whole:
-            values[i] = kind(values[i])
-        return VehicleStatus(*values)
+        return VehicleStatus(*self.read_status(self.supervision.values))
 
     def step(self) -> bool:
         """One HCU cycle; False while it is still waiting for its peers."""

@@ -109,7 +109,7 @@ class PlantProcess:
         self.supervision = Supervision(contract.commands, realtime.timeout_cycles)
         self.supervisors = self.supervision.supervisors
         table = self.supervision.table
-        self.command_rows, self.command_whole = table.rows(self.records.commands.dtype.names)
+        self.read_commands = table.reader(self.records.commands.dtype.names)   # in the commands record's order
         self.hold_last = np.array([c.hold_last_on_timeout for c in contract.commands], dtype=np.bool_)
         self.cmd_values = table.safe_values.copy()      # what the ECUs apply this cycle, per signal row
         self.status_codecs = contract.status
@@ -242,13 +242,6 @@ class PlantProcess:
         self.supervision.tick(self.opts.cycle_s)
         return self.supervision.applied(self.hold_last, self.cmd_values)
 
-    def command_record(self) -> list:
-        """This cycle's commands in the order of the commands record (`records.COMMANDS`)."""
-        values = self.cmd_values[self.command_rows].tolist()
-        for i, kind in self.command_whole:
-            values[i] = kind(values[i])
-        return values
-
     # --- the run -------------------------------------------------------------------------------
     def wait_for_hcu(self) -> None:
         """Send status frames with the plant held until every HCU command message is valid."""
@@ -366,7 +359,7 @@ class PlantProcess:
             self.safe_state_s += opts.cycle_s
         if injector is not None:
             s["bms_fault_open"] = injector.contactor_open > 0
-        r.commands[0] = tuple(self.command_record())
+        r.commands[0] = tuple(self.read_commands(self.cmd_values))
         s["commands_valid"] = not self.in_safe_state   # a learning driver learns only from the HCU's own commands
         t_model = self.timebase.perf()
         loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
