@@ -87,8 +87,7 @@ def bench_sweep(n: int, t_to: float | None, baseline_n: int = 4) -> dict:
 
 
 def bench_realtime(seconds: float, period_s: float = 0.001) -> dict:
-    from isg_hil.realtime import EventClock
-    from isg_hil.realtime.loop import try_realtime_priority
+    from isg_hil.realtime.loop import EventClock, try_realtime_priority
 
     features = try_realtime_priority()
     steps = int(seconds / period_s)

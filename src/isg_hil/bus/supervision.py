@@ -41,14 +41,17 @@ LENGTH, CRC_BASE = range(2)
 STANDARD_IDS = 1 << 11
 # where a record's fields lie (`bus.wire.RECORD`)
 ID_AT, FLAGS_AT, DLC_AT, DATA_AT = 8, 12, 13, 16
+# a record's verdict (`Supervision.verdicts`): not a supervised data frame; length, CRC or counter wrong; all right
+FOREIGN, FAILED, PASSED = -1, 0, 1
 
 
 @compiled
 def receive_records(records, slot_of_id, frames, crc_tables, first, end, layout, conversion, counts, values,
-                    foreign):
+                    foreign, verdicts):
     """Check every record of `records` (uint8, whole `RECORD_SIZE` records) of a supervised message
     (`slot_of_id`: its row, or -1) and decode each fresh one into `values`; the index of each other
-    record (another ID, a remote or error frame) goes to `foreign`. Returns how many went there."""
+    record (another ID, a remote or error frame) goes to `foreign`. Returns how many went there.
+    `verdicts[r]` says what record r was: PASSED (length, CRC and counter right), FAILED or FOREIGN."""
     n_foreign = 0
     for r in range(records.size // RECORD_SIZE):
         at = r * RECORD_SIZE
@@ -59,8 +62,10 @@ def receive_records(records, slot_of_id, frames, crc_tables, first, end, layout,
         if m < 0 or records[at + FLAGS_AT] & (FLAG_ERROR | FLAG_REMOTE):
             foreign[n_foreign] = r
             n_foreign += 1
+            verdicts[r] = FOREIGN
             continue
         counts[m, HEARD] = 1
+        verdicts[r] = FAILED
         length = np.int64(records[at + DLC_AT])
         if length != frames[m, LENGTH]:
             counts[m, LENGTH_ERRORS] += 1
@@ -82,6 +87,7 @@ def receive_records(records, slot_of_id, frames, crc_tables, first, end, layout,
             counts[m, LOST_FRAMES] += delta - 1
         counts[m, LAST_COUNTER] = counter
         counts[m, FRESH] = 1
+        verdicts[r] = PASSED
         if not unpack_signals(data, first[m], end[m], layout, conversion, True, values):
             counts[m, FRESH] = 0
             counts[m, RANGE_ERRORS] += 1
@@ -152,6 +158,8 @@ class Supervision:
         self.valid = np.zeros(n, dtype=np.bool_)
         self.all_ever_valid = False
         self._foreign = np.zeros(0, dtype=np.int64)
+        self._verdicts = np.zeros(0, dtype=np.int8)
+        self.verdicts = self._verdicts             # of each record of the last `receive`: FOREIGN, FAILED or PASSED
         self.supervisors = [MessageSupervisor.row_of(self, m) for m in range(n)]
         self.receive(b"")                 # loads (or compiles) both calls now, not in a real-time cycle
         tick_messages(self.counts, self.times, 0.0, 0, 0, self.valid)
@@ -164,8 +172,11 @@ class Supervision:
         count = data.size // RECORD_SIZE
         if self._foreign.size < count:
             self._foreign = np.zeros(max(count, 2 * self._foreign.size), dtype=np.int64)
+            self._verdicts = np.zeros(self._foreign.size, dtype=np.int8)
         n = receive_records(data, self.slot_of_id, self.frames, self.crc_tables, self.first, self.end,
-                            self.table.layout, self.table.conversion, self.counts, self.values, self._foreign)
+                            self.table.layout, self.table.conversion, self.counts, self.values, self._foreign,
+                            self._verdicts)
+        self.verdicts = self._verdicts[:count]
         return self._foreign[:n]
 
     def receive_payload(self, m: int, payload: bytes) -> None:
@@ -208,9 +219,8 @@ class MessageSupervisor:
     def frame(self, payload: bytes) -> bool:
         """Check one received frame (and decode it into the supervision's `values` if fresh and in
         range); True when its length, CRC and counter are right."""
-        before = self.e2e_errors
         self._of.receive_payload(self._m, payload)
-        return self.e2e_errors == before
+        return bool(self._of.verdicts[0] == PASSED)
 
     def tick(self, dt: float) -> bool:
         """Once per receiver cycle of `dt` s: True while the message is valid (not timed out)."""

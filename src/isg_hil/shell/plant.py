@@ -45,9 +45,8 @@ from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE, RECORD
 from isg_hil.cycles import DriveCycle
 from isg_hil.driver.scripted import NO_SCRIPT
 from isg_hil.options import RunOptions
-from isg_hil.realtime import EventClock, SystemTimebase
 from isg_hil.realtime.cpu import CpuClock
-from isg_hil.realtime.loop import HeldCollector, sched_fifo_in_effect, try_realtime_priority
+from isg_hil.realtime.loop import EventClock, HeldCollector, SystemTimebase, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
 from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain_records, frame, message_of, send_frames
 from isg_hil.signals import VehicleStatus

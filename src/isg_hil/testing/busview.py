@@ -1,12 +1,14 @@
 """A decoded, supervised view of the bus for tests: what a CANoe test module sees.
 
-A python-can `Notifier` feeds every frame to the view on its own bus connection; the view only
-files it (send time and payload), and a query decodes what came since the last one, in order, once
-each: with the DBC, checked like a receiving ECU would check it (length, E2E CRC, alive counter:
-`MessageSupervisor` bookkeeping, as opendbc's CANParser does). Decoding in the Notifier thread
-instead let that thread, in a process without real-time priority on a loaded two-core host, fall
-seconds behind the bus at 5x. Values are in the DBC's physical units (km/h, rpm, %, N m), times in
-simulated seconds of the bench (wall time × time scale, from the start of the cycle).
+A reader thread files every frame on the view's own bus connection, in batches (the embedded bus's
+records as they came, `shell.common.drain_records`; any other bus's frames packed alike), and a
+query decodes what came since the last one, in order, once each: checked like a receiving ECU
+would check it (length, E2E CRC, alive counter: `bus.supervision`'s compiled receive, one call for
+the batch) and decoded with the DBC, all signals of a message at once with numpy. A `can.Notifier`
+with a Python call and a cantools decode per frame cost the test process more CPU than the plant
+(about 40 us a frame, 4,400 frames/s at 3x), beside the real-time processes on two cores. Values
+are in the DBC's physical units (km/h, rpm, %, N m), as cantools decodes them (`decode_choices`
+off), times in simulated seconds of the bench (wall time × time scale, from the start of the cycle).
 
 `cantools.tester` has the idea but matches exact values only and ignores send types; here every
 wait has a tolerance or a predicate and a timeout, and cycle times are judged against the DBC's
@@ -16,6 +18,7 @@ wait has a tolerance or a predicate and a timeout, and cycle times are judged ag
 from __future__ import annotations
 
 import operator
+import select
 import threading
 import time
 from collections.abc import Callable
@@ -25,11 +28,16 @@ import can
 import numpy as np
 
 from isg_hil.bus.codec import BusContract, MessageCodec
-from isg_hil.bus.supervision import MessageSupervisor
+from isg_hil.bus.supervision import FOREIGN, PASSED, MessageSupervisor, Supervision
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, RECORD, RECORD_SIZE
+from isg_hil.shell.common import drain_records
 
 
 CATCH_UP_S = 3.0        # at most this long a query waits for the view to catch up with the bus
 LATE_DELIVERY_MS = 1.0  # frames received this late (wall ms) are kept as late deliveries
+POLL_S = 0.05           # the reader thread looks at its stop flag this often
+# `bus.wire.RECORD` as numpy reads it: the payload's 8 bytes as one little-endian integer
+RECORDS = np.dtype([("stamp", "<f8"), ("id", "<u4"), ("flags", "u1"), ("dlc", "u1"), ("pad", "V2"), ("data", "<u8")])
 
 
 def _gaps(times: np.ndarray, min_ms: float) -> np.ndarray:
@@ -70,62 +78,120 @@ class PeriodCheck:
 
 
 class _Track:
-    """Everything seen of one message."""
+    """Everything seen of one message: per frame its send time (wall), whether its values could be
+    decoded (long enough), whether it was valid (length, CRC and counter all right), its values."""
 
     def __init__(self, codec: MessageCodec):
         self.codec = codec
-        self.names = [s.name for s in codec.message.signals]
-        self.wall: list[float] = []
-        self.values: list[tuple] = []
-        self.valid: list[bool] = []          # length, CRC and counter all right
-        self.supervisor = MessageSupervisor(codec)
-        self.pending: list[tuple[float, bytes]] = []     # received, not yet decoded
+        signals = codec.message.signals
+        self.names = [s.name for s in signals]
+        for s in signals:
+            if s.byte_order != "little_endian" or s.is_float or s.multiplexer_ids:
+                raise ValueError(f"{codec.name}: signal {s.name} is not an Intel integer signal")
+        self.start = np.array([s.start for s in signals], dtype=np.uint64)
+        self.mask = np.array([(1 << s.length) - 1 for s in signals], dtype=np.uint64)
+        self.sign = np.array([1 << (s.length - 1) if s.is_signed else 0 for s in signals], dtype=np.uint64)
+        self.scale = np.array([float(s.conversion.scale) for s in signals])
+        self.offset = np.array([float(s.conversion.offset) for s in signals])
+        # the Python type cantools gives each signal (int for an integer conversion), for `latest`
+        zero = codec.message.decode(bytes(codec.message.length), decode_choices=False)
+        self.kinds = [int if isinstance(zero[n], int) else float for n in self.names]
+        self._chunks: list[tuple[np.ndarray, ...]] = []
+        self.wall, self.decodable, self.valid = np.empty(0), np.empty(0, dtype=bool), np.empty(0, dtype=bool)
+        self.values = np.empty((0, len(self.names)))
 
-    def decode_pending(self) -> None:
-        """Decode and supervise the frames received since the last call (the caller holds the lock)."""
-        pending, self.pending = self.pending, []
-        for wall, payload in pending:
-            ok = self.supervisor.frame(payload)
-            try:
-                decoded = self.codec.message.decode(payload, decode_choices=False)
-                values = tuple(decoded[n] for n in self.names)
-            except Exception:  # a frame too short to decode: kept as seen, with no values
-                values = None
-            self.wall.append(wall)
-            self.values.append(values)
-            self.valid.append(ok and values is not None)
+    def add(self, records: np.ndarray, passed: np.ndarray) -> None:
+        """Decode these frames of this message (`RECORDS`, in bus order) and file them."""
+        decodable = records["dlc"] >= self.codec.message.length
+        raw = (records["data"][:, None] >> self.start) & self.mask
+        signed = raw.astype(np.int64) - np.where(raw & self.sign, self.mask.astype(np.int64) + 1, 0)
+        values = signed * self.scale + self.offset
+        values[~decodable] = np.nan
+        self._chunks.append((records["stamp"].copy(), decodable, passed & decodable, values))
+
+    def join(self) -> "_Track":
+        """The frames filed so far, in `wall`, `decodable`, `valid` and `values`."""
+        if self._chunks:
+            wall, decodable, valid, values = zip((self.wall, self.decodable, self.valid, self.values), *self._chunks)
+            self.wall, self.decodable, self.valid = np.concatenate(wall), np.concatenate(decodable), np.concatenate(valid)
+            self.values = np.concatenate(values)
+            self._chunks = []
+        return self
+
+    def rows(self, valid_only: bool = True) -> np.ndarray:
+        """The indices of the frames with values (and valid, with `valid_only`)."""
+        self.join()
+        return np.nonzero(self.valid if valid_only else self.decodable)[0]
+
+    def value(self, k: int, i: int):
+        """Signal i of frame k, as the type cantools gives it."""
+        return self.kinds[i](self.values[k, i])
 
 
 class BusView(can.Listener):
     def __init__(self, bus: can.BusABC | None, contract: BusContract, time_scale: float = 1.0):
-        """`bus` None: no Notifier; frames are fed to `on_message_received` by the caller."""
+        """`bus` None: no reader thread; frames are fed to `on_message_received` by the caller."""
         self.bus, self.contract, self.time_scale = bus, contract, time_scale
-        self.tracks = {c.frame_id: _Track(c) for c in contract.commands + contract.status}
-        self.by_name = {t.codec.name: t for t in self.tracks.values()}
-        self.signal_owner = {name: t for t in self.tracks.values() for name in t.names}
-        self.unknown_frames = 0
+        codecs = contract.commands + contract.status
+        self.supervision_of = Supervision(codecs)
+        self.track_list = [_Track(c) for c in codecs]
+        self.tracks = {t.codec.frame_id: t for t in self.track_list}
+        self.by_name = {t.codec.name: t for t in self.track_list}
+        self.signal_owner = {name: t for t in self.track_list for name in t.names}
+        self.diagnostic_ids = np.array(sorted(contract.diagnostic_names), dtype=np.uint32)
+        self._unknown = 0
         self.t0_wall: float | None = None    # wall time of simulated t = 0
         self.latest_wall = -np.inf           # send time of the newest frame received
         self.read_until = -np.inf            # the latest simulated instant a query has looked at
         self.late_deliveries: list[list[float]] = []     # [sent, received (wall s), worst ms] per stretch
         self.lock = threading.Condition()
-        self.notifier = can.Notifier(bus, [self], timeout=0.05) if bus is not None else None
+        self._pending: list[np.ndarray] = []             # records received, not yet decoded
+        self._stop = threading.Event()
+        self._reader = None
+        if bus is not None:
+            self._reader = threading.Thread(target=self._receive, name="bus-view", daemon=True)
+            self._reader.start()
 
-    # --- receiving (Notifier thread) ----------------------------------------------------------
+    # --- receiving (reader thread) ----------------------------------------------------------
+    def _receive(self) -> None:
+        try:
+            fd = self.bus.fileno()
+        except (NotImplementedError, AttributeError, OSError):
+            fd = None
+        try:
+            while not self._stop.is_set():
+                if fd is not None:
+                    if not select.select([fd], [], [], POLL_S)[0]:
+                        continue
+                    records = drain_records(self.bus)
+                else:
+                    msg = self.bus.recv(POLL_S)
+                    if msg is None:
+                        continue
+                    records = _record_of(msg) + drain_records(self.bus)
+                if records:
+                    self.file(records, time.time())
+        except (can.CanError, OSError, ValueError):
+            if not self._stop.is_set():
+                raise
+
     def on_message_received(self, msg: can.Message) -> None:
-        track = self.tracks.get(msg.arbitration_id)
-        if track is None or msg.is_error_frame or msg.is_remote_frame:
-            if msg.arbitration_id not in self.contract.diagnostic_names:    # UDS frames are the tester's
-                with self.lock:
-                    self.unknown_frames += 1
+        self.file(_record_of(msg), time.time())
+
+    def file(self, records: bytes, received: float) -> None:
+        """Keep these `bus.wire` records, received at wall instant `received`, for the next query.
+        The reader thread calls it at every wake, about as often as frames are written to the bus,
+        so it only files the bytes: checks and decoding wait for a query (`_decode_pending`)."""
+        if not records:
             return
-        received = time.time()
+        stamps = memoryview(records).cast("d")[::RECORD_SIZE // 8]        # each record's first field
+        oldest, newest = min(stamps), max(stamps)
         with self.lock:
-            track.pending.append((msg.timestamp, bytes(msg.data)))
-            self.latest_wall = max(self.latest_wall, msg.timestamp)
-            late_ms = (received - msg.timestamp) * 1e3
+            self._pending.append(records)
+            self.latest_wall = max(self.latest_wall, newest)
+            late_ms = (received - oldest) * 1e3           # the oldest frame of the batch is the latest
             if late_ms >= LATE_DELIVERY_MS:
-                self._late_delivery(msg.timestamp, received, late_ms)
+                self._late_delivery(oldest, received, late_ms)
             self.lock.notify_all()
 
     def _late_delivery(self, sent: float, received: float, late_ms: float) -> None:
@@ -136,9 +202,36 @@ class BusView(can.Listener):
         else:
             self.late_deliveries.append([sent, received, late_ms])
 
+    def _decode_pending(self) -> None:
+        """Check and decode every frame received since the last call, in bus order (the caller holds
+        the lock): one compiled supervision call for all, then each message's frames at once."""
+        if not self._pending:
+            return
+        data = b"".join(self._pending)
+        self._pending = []
+        frames = np.frombuffer(data, dtype=RECORDS)
+        self.supervision_of.receive(data)
+        verdicts = self.supervision_of.verdicts
+        foreign = verdicts == FOREIGN
+        self._unknown += int(np.count_nonzero(foreign & ~np.isin(frames["id"], self.diagnostic_ids)))
+        ours = np.nonzero(~foreign)[0]
+        slots = self.supervision_of.slot_of_id[frames["id"][ours]]
+        for m, track in enumerate(self.track_list):
+            rows = ours[slots == m]
+            if rows.size:
+                track.add(frames[rows], verdicts[rows] == PASSED)
+
+    @property
+    def unknown_frames(self) -> int:
+        """Frames of no message of the contract (error and remote frames too), UDS frames aside."""
+        with self.lock:
+            self._decode_pending()
+            return self._unknown
+
     def close(self) -> None:
-        if self.notifier is not None:
-            self.notifier.stop()
+        if self._reader is not None:
+            self._stop.set()
+            self._reader.join(5.0)
 
     # --- time -------------------------------------------------------------------------------
     def sim(self, wall: float) -> float:
@@ -181,8 +274,9 @@ class BusView(can.Listener):
         for codec in self.contract.commands:
             track = self.by_name[codec.name]
             with self.lock:
-                wall = track.wall + [w for w, _ in track.pending]
-            t = np.sort((np.array(wall) - (self.t0_wall or 0.0)) * self.time_scale)
+                self._decode_pending()
+                wall = track.join().wall
+            t = np.sort((wall - (self.t0_wall or 0.0)) * self.time_scale)
             for i in _gaps(t, min_ms):
                 gaps.append([float(t[i]), float(t[i + 1]), float((t[i + 1] - t[i]) * 1e3)])
         return gaps
@@ -196,7 +290,7 @@ class BusView(can.Listener):
 
     def _decoded(self, track: _Track) -> _Track:
         with self.lock:
-            track.decode_pending()
+            self._decode_pending()
         return track
 
     def latest(self, signal: str, valid_only: bool = True):
@@ -205,10 +299,10 @@ class BusView(can.Listener):
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
-            track.decode_pending()
-            for values, ok in zip(reversed(track.values), reversed(track.valid)):
-                if values is not None and (ok or not valid_only):
-                    return values[i]
+            self._decode_pending()
+            rows = track.rows(valid_only)
+            if rows.size:
+                return track.value(rows[-1], i)
         raise LookupError(f"{signal}: no {'valid ' if valid_only else ''}frame of {track.codec.name} seen yet")
 
     def series(self, signal: str, t_from: float = -np.inf, t_to: float = np.inf,
@@ -218,12 +312,9 @@ class BusView(can.Listener):
         track = self._track_of(signal)
         i = track.names.index(signal)
         with self.lock:
-            track.decode_pending()
-            rows = [(w, v[i]) for w, v, ok in zip(track.wall, track.values, track.valid)
-                    if v is not None and (ok or not valid_only)]
-        if not rows:
-            return np.empty(0), np.empty(0)
-        wall, values = np.array(rows).T
+            self._decode_pending()
+            rows = track.rows(valid_only)
+            wall, values = track.wall[rows], track.values[rows, i]
         t = (wall - (self.t0_wall or 0.0)) * self.time_scale
         keep = (t >= t_from) & (t <= t_to)
         return t[keep], values[keep]
@@ -233,13 +324,13 @@ class BusView(can.Listener):
         self.read_to(t_to)
         track = self.by_name[message]
         with self.lock:
-            track.decode_pending()
-            rows = [(w, *v) for w, v, ok in zip(track.wall, track.values, track.valid) if v is not None and ok]
-        data = np.array(rows, dtype=float).reshape(-1, 1 + len(track.names))
-        t = (data[:, 0] - (self.t0_wall or 0.0)) * self.time_scale
+            self._decode_pending()
+            rows = track.rows()
+            wall, values = track.wall[rows], track.values[rows]
+        t = (wall - (self.t0_wall or 0.0)) * self.time_scale
         keep = (t >= t_from) & (t <= t_to)
         out = {"t": t[keep]}
-        out.update({name: data[keep, 1 + i] for i, name in enumerate(track.names)})
+        out.update({name: values[keep, i] for i, name in enumerate(track.names)})
         return out
 
     def record(self, seconds: float, messages: list[str] | None = None) -> dict[str, dict[str, np.ndarray]]:
@@ -257,17 +348,17 @@ class BusView(can.Listener):
         self.read_to(t_to)
         track = self.by_name[message]
         with self.lock:
-            track.decode_pending()
-            wall = np.array(track.wall)
-            valid = np.array(track.valid, dtype=bool)
-        t = (wall - (self.t0_wall or 0.0)) * self.time_scale if wall.size else wall
+            self._decode_pending()
+            wall, valid = track.join().wall, track.valid
+        t = (wall - (self.t0_wall or 0.0)) * self.time_scale
         keep = (t >= t_from) & (t <= t_to)
         return {"times": t[keep], "valid": valid[keep], "total": int(keep.sum()), "invalid": int((~valid[keep]).sum())}
 
     def supervision(self, message: str) -> MessageSupervisor:
         """The receive-side E2E bookkeeping of `message` since the view started."""
         self.read_to()
-        return self._decoded(self.by_name[message]).supervisor
+        self._decoded(self.by_name[message])
+        return self.supervision_of.supervisors[self.track_list.index(self.by_name[message])]
 
     def period(self, message: str, t_from: float = -np.inf, t_to: float = np.inf) -> PeriodCheck:
         track = self.by_name[message]
@@ -296,23 +387,24 @@ class BusView(can.Listener):
             tests.append((f"== {equal:g} ± {tol:g}", lambda v: abs(v - equal) <= tol))
         if not tests:
             raise ValueError("wait_for needs a condition, above, below or equal")
-        track = self._decoded(self._track_of(signal))
+        track = self._track_of(signal)
         i = track.names.index(signal)
-        start = len(track.values)
         deadline = time.monotonic() + timeout / self.time_scale
         last = None
         with self.lock:
+            self._decode_pending()
+            start = track.join().wall.size          # only frames from now on count
             while True:
-                track.decode_pending()
-                for k in range(start, len(track.values)):
-                    values = track.values[k]
-                    if values is None or not track.valid[k]:
+                self._decode_pending()
+                track.join()
+                for k in range(start, track.wall.size):
+                    if not track.valid[k]:
                         continue
-                    last = values[i]
+                    last = track.value(k, i)
                     if all(test(last) for _, test in tests):
                         self.read_to()
                         return self.sim(track.wall[k]), last
-                start = len(track.values)
+                start = track.wall.size
                 left = deadline - time.monotonic()
                 if left <= 0:
                     self.read_to()
@@ -320,3 +412,11 @@ class BusView(can.Listener):
                     raise ConditionTimeout(f"{signal} {what} not seen within {timeout:g} s "
                                            f"(last valid value: {last if last is not None else 'none'})")
                 self.lock.wait(min(left, 0.1))
+
+
+def _record_of(msg: can.Message) -> bytes:
+    """One `bus.wire` record of a python-can frame (as the embedded bus carries it)."""
+    flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
+             | (FLAG_ERROR if msg.is_error_frame else 0))
+    data = b"" if msg.is_remote_frame else bytes(msg.data)[:8]
+    return RECORD.pack(msg.timestamp, msg.arbitration_id, flags, msg.dlc if msg.is_remote_frame else len(data), data)
