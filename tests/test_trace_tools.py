@@ -94,3 +94,34 @@ def test_plot_from_a_trace_and_trace_plot_write_their_figures(tmp_path):
     assert proc.returncode == 0 and (tmp_path / "s.png").stat().st_size > 10_000, proc.stderr
     bad = isg_hil("trace", "plot", str(a), "NoSuchSignal")
     assert bad.returncode == 2 and "no signal NoSuchSignal" in bad.stderr
+
+
+@pytest.mark.parametrize("channel", ["can0", "vcan0", "1"])
+def test_a_candump_line_is_the_one_python_can_writes(tmp_path, channel):
+    """TraceWriter formats candump lines itself (`write`, `write_frame`), byte for byte as
+    python-can's CanutilsLogWriter: standard, extended, remote and error frames, received and sent,
+    empty payloads, a stamp before the first (python-can clamps it)."""
+    from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
+
+    frames = [(100.25, 0x0C0, 0, bytes.fromhex("7a00310c00000200"), False),
+              (100.2, 0x123, 0, b"", True),                                  # earlier than the first
+              (100.5, 0x1ABCDEF0, FLAG_EXTENDED, bytes([1, 2, 3]), True),
+              (100.75, 0x321, FLAG_REMOTE, bytes(4), True),
+              (100.75, 0x1ABCDEF1, FLAG_EXTENDED | FLAG_REMOTE, bytes(2), False),
+              (101.0, 0x0, FLAG_ERROR, bytes(8), True),
+              (1_798_093_879.811428, 0x7FF, 0, bytes(range(8)), False)]
+    ours, theirs = TraceWriter(tmp_path / "ours.log", channel=channel), can.CanutilsLogWriter(tmp_path / "theirs.log",
+                                                                                              channel=channel)
+    for k, (stamp, frame_id, flags, data, rx) in enumerate(frames):
+        msg = can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
+                          is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
+                          dlc=len(data), data=None if flags & FLAG_REMOTE else data, is_rx=rx, check=False)
+        theirs.on_message_received(msg)
+        if k % 2:
+            ours.write(msg)
+        else:
+            ours.write_frame(stamp, frame_id, flags, data, rx)
+    ours.close()
+    theirs.stop()
+    assert ours.frames == len(frames)
+    assert (tmp_path / "ours.log").read_text() == (tmp_path / "theirs.log").read_text()

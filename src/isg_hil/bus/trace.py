@@ -1,7 +1,10 @@
 """Traces: every frame on the bus, written with python-can's writers, read back with its readers.
 
 `TraceWriter` writes the candump `-L` log format for `.log` (python-can picks ASC for `.asc`, BLF
-for `.blf`, ...); it flushes at least every `flush_every_s` of wall time and on `close()`, so a
+for `.blf`, ...). A candump line is formatted here, exactly as python-can's `CanutilsLogWriter`
+formats it (`tests/test_trace_tools.py` compares them byte for byte), from a frame's fields: the
+plant writes about 1,500 frames a second at 1x and 4,500 at 3x, and a `can.Message` of each
+received frame plus the writer's general path was a fifth of the plant's Python time. It flushes at least every `flush_every_s` of wall time and on `close()`, so a
 run stopped by Ctrl-C or SIGTERM leaves a complete file, and one killed outright leaves at most
 the last fraction of a second unwritten, never a corrupt complete line.
 
@@ -21,10 +24,14 @@ from pathlib import Path
 
 import can
 import numpy as np
+from can.io.canutils import CAN_ERR_BUSERROR, CAN_ERR_FLAG
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.mf4 import is_mf4
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
 from isg_hil.errors import UserError
+
+ERROR_FRAME_ID = f"{CAN_ERR_FLAG | CAN_ERR_BUSERROR:08X}"      # what candump logs as an error frame's ID
 
 
 class TraceError(ValueError, UserError):
@@ -63,9 +70,38 @@ class TraceWriter:
         self.next_flush = time.monotonic() + flush_every_s
         self.frames = 0
         self.closed = False
+        self.candump = isinstance(self.writer, can.CanutilsLogWriter)
+        name = self.writer.channel if self.candump else ""
+        self.channel = f"can{name}" if name.isdigit() else name     # as python-can names a numbered channel
 
     def write(self, msg: can.Message) -> None:
-        self.writer.on_message_received(msg)
+        if self.candump and msg.channel is None and not msg.is_fd and msg.timestamp is not None:
+            flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
+                     | (FLAG_ERROR if msg.is_error_frame else 0))
+            self.write_frame(msg.timestamp, msg.arbitration_id, flags, msg.data, msg.is_rx)
+        else:
+            self.writer.on_message_received(msg)
+            self.frames += 1
+
+    def write_frame(self, stamp: float, frame_id: int, flags: int, data: bytes, rx: bool = True) -> None:
+        """One classic CAN frame (`bus.wire` flags) without a `can.Message`: in a candump log the line
+        python-can's `CanutilsLogWriter` writes for it, in any other format its `can.Message`."""
+        if not self.candump:
+            self.write(can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
+                                   is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
+                                   dlc=len(data), data=None if flags & FLAG_REMOTE else data, is_rx=rx, check=False))
+            return
+        writer = self.writer
+        if writer.last_timestamp is None:        # python-can clamps every stamp to the first frame's
+            writer.last_timestamp = stamp or 0.0
+        if stamp < writer.last_timestamp:
+            stamp = writer.last_timestamp
+        if flags & FLAG_ERROR:
+            ident, eol = ERROR_FRAME_ID, "\n"
+        else:
+            ident, eol = f"{frame_id:08X}" if flags & FLAG_EXTENDED else f"{frame_id:03X}", " R\n" if rx else " T\n"
+        body = "R" if flags & FLAG_REMOTE else data.hex().upper()
+        writer.file.write(f"({stamp:f}) {self.channel} {ident}#{body}{eol}")
         self.frames += 1
 
     def maybe_flush(self) -> None:

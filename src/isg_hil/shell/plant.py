@@ -48,7 +48,7 @@ from isg_hil.options import RunOptions
 from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.loop import EventClock, HeldCollector, SystemTimebase, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.records import as_dataclass
-from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain_records, frame, message_of, send_frames
+from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain_records, frame, send_frames
 from isg_hil.signals import VehicleStatus
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (docs/bus.md)
@@ -180,7 +180,7 @@ class PlantProcess:
             last = clock.last
         for stamp, frame_id, flags, dlc, data in RECORD.iter_unpack(records):
             if trace is not None:
-                trace.write(message_of(stamp, frame_id, flags, data[:dlc]))
+                trace.write_frame(stamp, frame_id, flags, data[:dlc])
             codec = self.command_by_id.get(frame_id)
             if codec is None or flags & (FLAG_ERROR | FLAG_REMOTE):
                 if frame_id in self.contract.diagnostic_names:
