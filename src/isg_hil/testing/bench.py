@@ -77,6 +77,39 @@ class _Control:
         injector.switched_off.clear()
 
 
+def import_bench_modules() -> None:
+    """Import what a bench process runs (the fork server does it once for all benches)."""
+    import isg_hil.bus.selection  # noqa: F401
+    import isg_hil.bus.trace  # noqa: F401
+    import isg_hil.driver.scripted  # noqa: F401
+    import isg_hil.fmu.plant_fmu  # noqa: F401
+    import isg_hil.run_inputs  # noqa: F401
+    import isg_hil.rundir  # noqa: F401
+    import isg_hil.shell.plant  # noqa: F401
+
+
+_CONTEXT = None
+
+
+def bench_context():
+    """The `multiprocessing` context of the bench processes: forked from a server that has imported
+    `testing.bench_preload` once (the plant's modules and compiled model), so that a bench starts
+    in milliseconds instead of as a new interpreter. `start_server` starts it early."""
+    global _CONTEXT
+    if _CONTEXT is None:
+        _CONTEXT = multiprocessing.get_context("forkserver")
+        _CONTEXT.set_forkserver_preload(["isg_hil.testing.bench_preload"])
+    return _CONTEXT
+
+
+def start_server() -> None:
+    """Start the bench fork server now (it loads in the background while the session starts)."""
+    from multiprocessing import forkserver
+
+    bench_context()
+    forkserver.ensure_running()
+
+
 def _bench_main(conn, params: BenchParams) -> None:
     """Entry point of the bench process."""
     from isg_hil.bus.mf4 import defer
@@ -163,7 +196,7 @@ class BenchProcess:
     def __init__(self, params: BenchParams):
         self.params = params
         self.time_scale = params.time_scale
-        context = multiprocessing.get_context("spawn")
+        context = bench_context()
         self.conn, child_conn = context.Pipe()
         self.process = context.Process(target=_bench_main, args=(child_conn, params), daemon=True,
                                        name=f"bench-{params.scenario.name}")

@@ -225,6 +225,9 @@ def hil(pytestconfig):
         scheduling.check_permitted()
     except SchedulingClassError as exc:
         pytest.exit(f"isg-hil harness: {exc}", returncode=4)
+    from isg_hil.testing.bench import start_server
+
+    start_server()                  # the benches' fork server loads the plant while the bus comes up
     stack = ExitStack()
     try:
         contract = BusContract(opt("dbc"))
