@@ -248,9 +248,9 @@ class BusView(can.Listener):
 
     def wait_until_seen(self, wall: float, timeout_s: float) -> bool:
         """Block until a frame sent at or after wall-clock instant `wall` has been received, or
-        `timeout_s` passed; whether it was. The Notifier thread decodes every frame in this process
-        and can fall a second behind the bus on a loaded host: a window of the view that ends at
-        `wall` is complete only once it has caught up."""
+        `timeout_s` passed; whether it was. The reader thread runs in this process, without real-time
+        priority, and can fall behind the bus on a loaded host: a window of the view that ends at
+        `wall` is complete only once it has caught up (any frame: the view reads in bus order)."""
         deadline = time.monotonic() + timeout_s
         with self.lock:
             while self.latest_wall < wall:
