@@ -136,7 +136,7 @@ def test_drain_and_send_payloads_carry_what_recv_and_send_batch_do(embedded):
     """The raw path of the embedded bus (the HCU's cycle: every frame at once, its commands in one
     write) gives the same frames, in the same order, as the python-can path."""
     from isg_hil.shell.common import drain as drain_all
-    from isg_hil.shell.common import message_of
+    from isg_hil.bus.wire import message_of
 
     a, b, c = (can.Bus(**embedded.config) for _ in range(3))
     filtered = can.Bus(**embedded.config, can_filters=[{"can_id": 0x0C0, "can_mask": 0x7F0, "extended": False}])

@@ -12,7 +12,7 @@ import time
 import can
 
 from isg_hil.bus.relay import LOOPBACK, READ_CHUNK, parse_channel
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, RECORD, RECORD_SIZE
+from isg_hil.bus.wire import FLAG_EXTENDED, RECORD, RECORD_SIZE, message_of, record_of
 
 
 class RelayBus(can.BusABC):
@@ -143,11 +143,7 @@ class RelayBus(can.BusABC):
             self.offset += RECORD_SIZE
             if self.wanted is None or self._wanted(frame_id, flags):
                 break
-        msg = can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
-                          is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
-                          dlc=dlc, data=data[:dlc] if not flags & FLAG_REMOTE else None,
-                          check=False)
-        return msg, True
+        return message_of(stamp, frame_id, flags, data[:dlc]), True
 
     def shutdown(self) -> None:
         if not self.closed:
@@ -162,6 +158,4 @@ class RelayBus(can.BusABC):
 def _record(msg: can.Message) -> bytes:
     if msg.is_fd or len(msg.data) > 8:
         raise can.CanOperationError("the embedded bus carries classic CAN frames (at most 8 bytes)")
-    flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
-             | (FLAG_ERROR if msg.is_error_frame else 0))
-    return RECORD.pack(time.time(), msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
+    return record_of(msg, time.time())

@@ -28,7 +28,7 @@ from can.io.canutils import CAN_ERR_BUSERROR, CAN_ERR_FLAG
 
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.mf4 import is_mf4
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, flags_of, message_of
 from isg_hil.errors import UserError
 
 ERROR_FRAME_ID = f"{CAN_ERR_FLAG | CAN_ERR_BUSERROR:08X}"      # what candump logs as an error frame's ID
@@ -76,9 +76,7 @@ class TraceWriter:
 
     def write(self, msg: can.Message) -> None:
         if self.candump and msg.channel is None and not msg.is_fd and msg.timestamp is not None:
-            flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
-                     | (FLAG_ERROR if msg.is_error_frame else 0))
-            self.write_frame(msg.timestamp, msg.arbitration_id, flags, msg.data, msg.is_rx)
+            self.write_frame(msg.timestamp, msg.arbitration_id, flags_of(msg), msg.data, msg.is_rx)
         else:
             self.writer.on_message_received(msg)
             self.frames += 1
@@ -87,9 +85,7 @@ class TraceWriter:
         """One classic CAN frame (`bus.wire` flags) without a `can.Message`: in a candump log the line
         python-can's `CanutilsLogWriter` writes for it, in any other format its `can.Message`."""
         if not self.candump:
-            self.write(can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
-                                   is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
-                                   dlc=len(data), data=None if flags & FLAG_REMOTE else data, is_rx=rx, check=False))
+            self.write(message_of(stamp, frame_id, flags, data, rx))
             return
         writer = self.writer
         if writer.last_timestamp is None:        # python-can clamps every stamp to the first frame's

@@ -11,7 +11,7 @@ from collections import Counter, deque
 import can
 import numpy as np
 
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, RECORD
+from isg_hil.bus.wire import RECORD, flags_of
 from isg_hil.errors import UserError
 
 
@@ -76,10 +76,8 @@ def drain(bus: can.BusABC) -> list[tuple[float, int, int, bytes]]:
         return raw()
     frames = []
     while (msg := bus.recv(0.0)) is not None:
-        flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
-                 | (FLAG_ERROR if msg.is_error_frame else 0))
         data = bytes(msg.dlc) if msg.is_remote_frame else bytes(msg.data)     # as the embedded bus: DLC zero bytes
-        frames.append((msg.timestamp, msg.arbitration_id, flags, data))
+        frames.append((msg.timestamp, msg.arbitration_id, flags_of(msg), data))
     return frames
 
 
@@ -91,12 +89,6 @@ def drain_records(bus: can.BusABC) -> bytes:
         return raw()
     return b"".join(RECORD.pack(stamp, frame_id, flags, len(data), data) for stamp, frame_id, flags, data in drain(bus))
 
-
-def message_of(stamp: float, frame_id: int, flags: int, data: bytes) -> can.Message:
-    """The `can.Message` of one frame that `drain` returned."""
-    return can.Message(timestamp=stamp, arbitration_id=frame_id, is_extended_id=bool(flags & FLAG_EXTENDED),
-                       is_remote_frame=bool(flags & FLAG_REMOTE), is_error_frame=bool(flags & FLAG_ERROR),
-                       dlc=len(data), data=None if flags & FLAG_REMOTE else data, check=False)
 
 
 def _percentiles_ms(counts_us: Counter, qs) -> list[float]:

@@ -28,9 +28,9 @@ from isg_hil.bus.codec import BusContract
 from isg_hil.bus.packing import FramePacker
 from isg_hil.bus.supervision import Supervision
 from isg_hil.bus.unpacking import SignalTable
-from isg_hil.bus.wire import RECORD, RECORD_SIZE
+from isg_hil.bus.wire import RECORD, RECORD_SIZE, message_of
 from isg_hil.realtime.loop import EventClock, HeldCollector, try_realtime_priority
-from isg_hil.shell.common import ShellError, StopFlag, drain_records, message_of, send_payloads
+from isg_hil.shell.common import ShellError, StopFlag, drain_records, send_payloads
 from isg_hil.signals import IsgMode, VehicleStatus
 from isg_hil.sim import Hcu
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from isg_hil.bus.codec import BusContract, MessageCodec
 from isg_hil.bus.supervision import FOREIGN, PASSED, MessageSupervisor, Supervision
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE, RECORD, RECORD_SIZE
+from isg_hil.bus.wire import RECORD_SIZE, record_of
 from isg_hil.shell.common import drain_records
 
 
@@ -168,7 +168,7 @@ class BusView(can.Listener):
                     msg = self.bus.recv(POLL_S)
                     if msg is None:
                         continue
-                    records = _record_of(msg) + drain_records(self.bus)
+                    records = record_of(msg, msg.timestamp) + drain_records(self.bus)
                 if records:
                     self.file(records, time.time())
         except (can.CanError, OSError, ValueError):
@@ -176,7 +176,7 @@ class BusView(can.Listener):
                 raise
 
     def on_message_received(self, msg: can.Message) -> None:
-        self.file(_record_of(msg), time.time())
+        self.file(record_of(msg, msg.timestamp), time.time())
 
     def file(self, records: bytes, received: float) -> None:
         """Keep these `bus.wire` records, received at wall instant `received`, for the next query.
@@ -413,10 +413,3 @@ class BusView(can.Listener):
                                            f"(last valid value: {last if last is not None else 'none'})")
                 self.lock.wait(min(left, 0.1))
 
-
-def _record_of(msg: can.Message) -> bytes:
-    """One `bus.wire` record of a python-can frame (as the embedded bus carries it)."""
-    flags = ((FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_REMOTE if msg.is_remote_frame else 0)
-             | (FLAG_ERROR if msg.is_error_frame else 0))
-    data = b"" if msg.is_remote_frame else bytes(msg.data)[:8]
-    return RECORD.pack(msg.timestamp, msg.arbitration_id, flags, msg.dlc if msg.is_remote_frame else len(data), data)
