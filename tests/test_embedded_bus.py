@@ -1,5 +1,7 @@
 """The embedded bus: lossless, ordered, broadcast to every other client, loopback only."""
 
+import socket
+import sys
 import time
 
 import can
@@ -171,3 +173,22 @@ def test_drain_and_send_payloads_carry_what_recv_and_send_batch_do(embedded):
     finally:
         for bus in (a, b, c, filtered):
             bus.shutdown()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="abstract Unix sockets are Linux's")
+def test_clients_join_through_the_local_socket_and_meet_tcp_clients_on_one_bus(embedded, monkeypatch):
+    from isg_hil.bus import relay_client
+
+    local = can.Bus(**embedded.config)
+    monkeypatch.setattr(relay_client, "_connect_local", lambda port, timeout: None)   # as where there is none
+    tcp = can.Bus(**embedded.config)
+    try:
+        assert local.sock.family == socket.AF_UNIX and tcp.sock.family == socket.AF_INET
+        time.sleep(0.1)
+        local.send(can.Message(arbitration_id=0x101, data=b"\x01\x02", is_extended_id=False))
+        tcp.send(can.Message(arbitration_id=0x102, data=b"\x03", is_extended_id=False))
+        assert [(m.arbitration_id, bytes(m.data)) for m in drain(tcp, 1)] == [(0x101, b"\x01\x02")]
+        assert [(m.arbitration_id, bytes(m.data)) for m in drain(local, 1)] == [(0x102, b"\x03")]
+    finally:
+        local.shutdown()
+        tcp.shutdown()

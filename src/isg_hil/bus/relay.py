@@ -1,4 +1,4 @@
-"""The embedded bus's wire: a loopback TCP relay and the python-can interface that joins it.
+"""The embedded bus's wire: a loopback relay and the python-can interface that joins it.
 
 A CAN bus is a broadcast medium: every frame a node sends reaches every other node, unchanged and
 in order. The relay gives processes on one machine exactly that: each client connects to a
@@ -13,6 +13,12 @@ interface that joins it is `isg_hil.bus.relay_client.RelayBus`, registered as ``
     can.Bus(interface="embedded", channel="127.0.0.1:54701")
 
 The server does not import python-can, so that the relay process does not pay for loading it.
+
+On Linux the server also listens on an abstract Unix socket named after its TCP port
+(`local_name`), and a client of 127.0.0.1 joins through it when it is there: the same byte stream
+without the TCP/IP stack, a third less CPU per read and per write for the bench's processes, which
+read and write about a hundred times a second each (BENCHMARKS.md). Abstract names live in the
+network namespace and vanish with the process; nothing is written to the file system.
 
 A client whose receive buffer in the server grows past `MAX_BACKLOG` bytes (a process that
 stopped reading) is disconnected, with a line on the server's stderr, rather than stalling the bus.
@@ -31,6 +37,11 @@ from isg_hil.bus.wire import RECORD_SIZE
 LOOPBACK = "127.0.0.1"
 MAX_BACKLOG = 64 * 1024 * 1024
 READ_CHUNK = 256 * 1024
+
+
+def local_name(port: int) -> bytes:
+    """The abstract Unix socket (Linux) beside the relay on TCP port `port`."""
+    return f"\0isg-hil-embedded-{port}".encode()
 
 
 def parse_channel(channel: str) -> tuple[str, int]:
@@ -61,6 +72,7 @@ class RelayServer:
         self.selector = selectors.DefaultSelector()
         self.listener = self._listen(port, "native")
         self.port = self.listener.getsockname()[1]
+        self.local_listener = self._listen_local(self.port)
         self.socketcand_listener = None if socketcand_port is None else self._listen(socketcand_port, "socketcand")
         self.socketcand_port = None if self.socketcand_listener is None else self.socketcand_listener.getsockname()[1]
         self.socketcand_bus = socketcand_bus
@@ -69,6 +81,8 @@ class RelayServer:
         self.malformed = 0
         self.holding: set[socket.socket] = set()     # socketcand clients whose frames have not started
         self.running = True
+        self.chunk = memoryview(bytearray(READ_CHUNK))  # every read lands here (`recv(READ_CHUNK)` would
+                                                        # allocate and give back 256 KiB per read)
 
     def _listen(self, port: int, kind: str) -> socket.socket:
         listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -83,10 +97,27 @@ class RelayServer:
         self.selector.register(listener, selectors.EVENT_READ, kind)
         return listener
 
+    def _listen_local(self, port: int) -> socket.socket | None:
+        """The native clients' Unix socket beside TCP port `port`, where the platform has abstract
+        names (Linux); None elsewhere or when it cannot be bound (clients then use TCP)."""
+        if not sys.platform.startswith("linux"):
+            return None
+        listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            listener.bind(local_name(port))
+        except OSError:
+            listener.close()
+            return None
+        listener.listen(16)
+        listener.setblocking(False)
+        self.selector.register(listener, selectors.EVENT_READ, "native")
+        return listener
+
     def _accept(self, listener: socket.socket, kind: str) -> None:
         conn, _ = listener.accept()
         conn.setblocking(False)
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if conn.family != socket.AF_UNIX:
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         session = socketcand.Session(self.socketcand_bus) if kind == "socketcand" else None
         self.clients[conn] = {"pending": bytearray(), "partial": bytearray(), "session": session, "held_until": None}
         self.selector.register(conn, selectors.EVENT_READ, "client")
@@ -160,11 +191,12 @@ class RelayServer:
 
     def _read(self, conn: socket.socket) -> None:
         try:
-            chunk = conn.recv(READ_CHUNK)
+            size = conn.recv_into(self.chunk)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
-            chunk = b""
+            size = 0
+        chunk = bytes(self.chunk[:size])
         if not chunk:
             self._drop(conn)
             return
@@ -225,5 +257,6 @@ class RelayServer:
                   "dropped as socketcand drops them", file=sys.stderr, flush=True)
         self.selector.close()
         self.listener.close()
-        if self.socketcand_listener is not None:
-            self.socketcand_listener.close()
+        for listener in (self.local_listener, self.socketcand_listener):
+            if listener is not None:
+                listener.close()

@@ -7,12 +7,28 @@ from __future__ import annotations
 
 import select
 import socket
+import sys
 import time
 
 import can
 
-from isg_hil.bus.relay import LOOPBACK, READ_CHUNK, parse_channel
+from isg_hil.bus.relay import LOOPBACK, READ_CHUNK, local_name, parse_channel
 from isg_hil.bus.wire import FLAG_EXTENDED, RECORD, RECORD_SIZE, message_of, record_of
+
+
+def _connect_local(port: int, timeout: float) -> socket.socket | None:
+    """The relay's Unix socket beside TCP port `port` (`relay.local_name`, Linux), or None where there
+    is none: the client then joins over TCP."""
+    if not sys.platform.startswith("linux"):
+        return None
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    sock.settimeout(timeout)
+    try:
+        sock.connect(local_name(port))
+    except OSError:
+        sock.close()
+        return None
+    return sock
 
 
 class RelayBus(can.BusABC):
@@ -20,14 +36,19 @@ class RelayBus(can.BusABC):
 
     def __init__(self, channel: str = f"{LOOPBACK}:54701", connect_timeout: float = 5.0, **kwargs):
         host, port = parse_channel(channel)
-        try:
-            self.sock = socket.create_connection((host, port), timeout=connect_timeout)
-        except OSError as exc:
-            raise can.CanInitializationError(f"no embedded bus at {host}:{port}: {exc.strerror or exc}") from None
-        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.sock = _connect_local(port, connect_timeout)
+        if self.sock is None:
+            try:
+                self.sock = socket.create_connection((host, port), timeout=connect_timeout)
+            except OSError as exc:
+                raise can.CanInitializationError(f"no embedded bus at {host}:{port}: {exc.strerror or exc}") from None
+            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.sock.setblocking(False)
         self.buffer = bytearray()
         self.offset = 0
+        # each read lands here: `recv(READ_CHUNK)` would allocate (and give back) 256 KiB per read,
+        # several times the cost of the read itself
+        self.chunk = memoryview(bytearray(READ_CHUNK))
         self.channel_info = f"embedded bus {host}:{port}"
         self.closed = False
         self.wanted = None                    # [(can_id, mask, extended or None)] of the filters, or all
@@ -96,7 +117,7 @@ class RelayBus(can.BusABC):
         """Read what the socket has (waiting up to `timeout`): how many bytes came (0: nothing)."""
         while True:
             try:
-                chunk = self.sock.recv(READ_CHUNK)
+                size = self.sock.recv_into(self.chunk)
             except BlockingIOError:
                 if timeout == 0.0:
                     return 0
@@ -107,13 +128,13 @@ class RelayBus(can.BusABC):
                 continue
             except OSError as exc:
                 raise can.CanOperationError(f"embedded bus: {exc.strerror or exc}") from None
-            if not chunk:
+            if not size:
                 raise can.CanOperationError("embedded bus: the server closed the connection")
             if self.offset:
                 del self.buffer[:self.offset]
                 self.offset = 0
-            self.buffer += chunk
-            return len(chunk)
+            self.buffer += self.chunk[:size]
+            return size
 
     def _read_all_now(self) -> None:
         """Read everything the socket holds now, without waiting: a read shorter than asked for
