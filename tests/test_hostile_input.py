@@ -51,8 +51,7 @@ def test_random_frames_never_crash_the_hcu_and_never_pass_unchecked(wire):
     cal = config.load_calibration()
     node = HcuNode(QueueBus(wire), CONTRACT, sim.Hcu(cal, sim.RunOptions()), 0.01)
     before = CONTRACT.status_defaults()
-    node.receive()
-    node.step()
+    node.step()                   # reads every frame the bus holds
     for codec in CONTRACT.status:
         fid = codec.frame_id
         good = [m for m in wire if m.arbitration_id == fid and len(m.data) == codec.length and codec.crc_ok(bytes(m.data))]

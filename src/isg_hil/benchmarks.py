@@ -330,13 +330,17 @@ def bench_hcu_cycle(cycles: int) -> dict:
     """Our HCU process's cycle (`HcuNode.step` with its DTC monitors and UDS server) in this process,
     each cycle's status frames handed in by a stub bus that returns them and swallows the four
     commands: CPU per cycle, with the CPU caches warm (the bus run's figures pay a cold start at every
-    wake). Baseline: the strategy's own step inside it (`sim.Hcu.step`, the compiled `hcu_step`)."""
+    wake). Baseline: the strategy's own step inside it (`loop.hcu_cycle`, the compiled `hcu_step`).
+    Then the same cycle after a 10 ms sleep each, as a bus run's HCU wakes (median CPU per cycle),
+    against a compiled call that does nothing (the supervision ticking no message) after the same
+    sleep: the cost of waking at all."""
     import collections
 
     import can
 
-    from isg_hil import config, sim
+    from isg_hil import config, loop, sim
     from isg_hil.bus.codec import BusContract
+    from isg_hil.bus.supervision import tick_messages
     from isg_hil.diag.ecu import DiagnosticServer
     from isg_hil.options import RunOptions
     from isg_hil.shell.hcu import HcuNode
@@ -366,29 +370,39 @@ def bench_hcu_cycle(cycles: int) -> dict:
     for n in range(warm):
         bus.frames.extend(frames[n])
         node.step()
-    step = node.strategy.step
-    strategy_s = 0.0
-
-    def timed_step(s):
-        nonlocal strategy_s
-        started = time.process_time()
-        try:
-            return step(s)
-        finally:
-            strategy_s += time.process_time() - started
-
     started = time.process_time()
     for n in range(warm, cycles):
         bus.frames.extend(frames[n])
         node.step()
     cycle_s = time.process_time() - started
-    node.strategy.step = timed_step
+    # the strategy alone: the compiled `hcu_cycle` the node's cycle calls, on the node's records
+    params, hcu = node.strategy.core
+    started = time.process_time()
     for n in range(warm, cycles):
-        bus.frames.extend(frames[n])
+        loop.hcu_cycle(params, hcu, node.status_record, node.command_record)
+    strategy_s = time.process_time() - started
+
+    def after_sleep(call, repeats: int) -> float:
+        spent = []
+        for n in range(repeats):
+            time.sleep(0.01)
+            started = time.thread_time()
+            call(n)
+            spent.append(time.thread_time() - started)
+        return 1e6 * float(np.median(spent))
+
+    def step(n):
+        bus.frames.extend(frames[warm + n % measured])
         node.step()
-    bus.shutdown()
+
     measured = cycles - warm
-    return {"hcu_cycle_us": 1e6 * cycle_s / measured, "hcu_strategy_step_us": 1e6 * strategy_s / measured}
+    sup = node.supervision
+    asleep_repeats = min(300, measured)
+    woken_us = after_sleep(step, asleep_repeats)
+    floor_us = after_sleep(lambda n: tick_messages(sup.counts, sup.times, 0.0, 0, 0, sup.valid), asleep_repeats)
+    bus.shutdown()
+    return {"hcu_cycle_us": 1e6 * cycle_s / measured, "hcu_strategy_step_us": 1e6 * strategy_s / measured,
+            "hcu_cycle_after_sleep_us": woken_us, "compiled_call_after_sleep_us": floor_us}
 
 
 def bench_bench(seconds_1x: float, seconds_10x: float) -> dict:
@@ -645,6 +659,8 @@ ROWS = [
     ("encode per frame", "codec_encode_us", "codec_baseline_strict_encode_us", "us"),
     ("decode per frame", "codec_decode_us", "codec_baseline_decode_us", "us"),
     ("HCU cycle in process (frames in, DTC monitors, 4 frames out)", "hcu_cycle_us", "hcu_strategy_step_us", "us"),
+    ("HCU cycle in process after a 10 ms sleep (CPU, median)", "hcu_cycle_after_sleep_us",
+     "compiled_call_after_sleep_us", "us"),
     ("bench at 1x: plant CPU s per simulated s", "bench_1x_cpu_plant", "bench_1x_cpu_model", ""),
     ("bench at 1x: HCU CPU s per simulated s", "bench_1x_cpu_hcu", "bench_1x_cpu_model", ""),
     ("bench at 1x: relay CPU s per simulated s", "bench_1x_cpu_relay", "bench_1x_cpu_model", ""),

@@ -263,6 +263,12 @@ class Hcu:
         """The state of a freshly started HCU (an ECU reset)."""
         self.records = Records.of(self.cal, self.opts)
 
+    @property
+    def core(self) -> tuple[np.ndarray, np.ndarray]:
+        """The parameters and the HCU state that `loop.hcu_cycle` works on: for a shell that calls
+        it inside its own compiled cycle (`shell.hcu_cycle`)."""
+        return self.records.params, self.records.hcu
+
     def step(self, status: VehicleStatus) -> HcuCommands:
         r = self.records
         r.status[0] = self._status_values(status)

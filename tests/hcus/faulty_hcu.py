@@ -76,14 +76,13 @@ class FaultyNode(HcuNode):
             time.sleep(STALL_S)
         return super().step()
 
-    def command_frames(self, cmd):
-        frames = super().command_frames(cmd)
+    def command_frames(self, commands):
+        frames = super().command_frames(commands)      # counters[k]: message k's next alive counter
         if self.fault == "frozen_counter":
-            for frame_id, _ in frames:
-                self.counters[frame_id] -= 1
+            self.counters -= 1
         elif self.fault == "bad_crc":
-            frames = [(frame_id, bytes([payload[0] ^ 0xFF]) + payload[1:]) if self.counters[frame_id] % 3 == 0
-                      else (frame_id, payload) for frame_id, payload in frames]
+            frames = [(frame_id, bytes([payload[0] ^ 0xFF]) + payload[1:]) if self.counters[k] % 3 == 0
+                      else (frame_id, payload) for k, (frame_id, payload) in enumerate(frames)]
         return frames
 
 

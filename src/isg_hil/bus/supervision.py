@@ -48,12 +48,12 @@ FOREIGN, FAILED, PASSED = -1, 0, 1
 @compiled
 def receive_records(records, slot_of_id, frames, crc_tables, first, end, layout, conversion, counts, values,
                     foreign, verdicts):
-    """Check every record of `records` (uint8, whole `RECORD_SIZE` records) of a supervised message
+    """Check every record of `records` (bytes or uint8, whole `RECORD_SIZE` records) of a supervised message
     (`slot_of_id`: its row, or -1) and decode each fresh one into `values`; the index of each other
     record (another ID, a remote or error frame) goes to `foreign`. Returns how many went there.
     `verdicts[r]` says what record r was: PASSED (length, CRC and counter right), FAILED or FOREIGN."""
     n_foreign = 0
-    for r in range(records.size // RECORD_SIZE):
+    for r in range(len(records) // RECORD_SIZE):
         at = r * RECORD_SIZE
         frame_id = np.int64(0)
         for i in range(4):
@@ -157,9 +157,10 @@ class Supervision:
         self.values = self.table.safe_values.copy()
         self.valid = np.zeros(n, dtype=np.bool_)
         self.all_ever_valid = False
-        self._foreign = np.zeros(0, dtype=np.int64)
-        self._verdicts = np.zeros(0, dtype=np.int8)
-        self.verdicts = self._verdicts             # of each record of the last `receive`: FOREIGN, FAILED or PASSED
+        # `receive_records`' outputs, with room for a cycle's records (grown when a batch needs more)
+        self.foreign = np.zeros(64, dtype=np.int64)
+        self.verdict_buffer = np.zeros(64, dtype=np.int8)
+        self.verdicts = self.verdict_buffer[:0]     # of each record of the last `receive`: FOREIGN, FAILED or PASSED
         self.supervisors = [MessageSupervisor.row_of(self, m) for m in range(n)]
         self.receive(b"")                 # loads (or compiles) both calls now, not in a real-time cycle
         tick_messages(self.counts, self.times, 0.0, 0, 0, self.valid)
@@ -168,16 +169,24 @@ class Supervision:
     def receive(self, records: bytes) -> np.ndarray:
         """Check and decode these `bus.wire` records; the indices of those that are not a data frame
         of a supervised message, for the caller to deal with."""
-        data = np.frombuffer(records, dtype=np.uint8)
-        count = data.size // RECORD_SIZE
-        if self._foreign.size < count:
-            self._foreign = np.zeros(max(count, 2 * self._foreign.size), dtype=np.int64)
-            self._verdicts = np.zeros(self._foreign.size, dtype=np.int8)
-        n = receive_records(data, self.slot_of_id, self.frames, self.crc_tables, self.first, self.end,
-                            self.table.layout, self.table.conversion, self.counts, self.values, self._foreign,
-                            self._verdicts)
-        self.verdicts = self._verdicts[:count]
-        return self._foreign[:n]
+        if type(records) is not bytes:     # one compiled signature: bytes (a bytearray would compile another)
+            records = bytes(records)
+        count = self.room_for(records)
+        n = receive_records(records, self.slot_of_id, self.frames, self.crc_tables, self.first, self.end,
+                            self.table.layout, self.table.conversion, self.counts, self.values, self.foreign,
+                            self.verdict_buffer)
+        self.verdicts = self.verdict_buffer[:count]
+        return self.foreign[:n]
+
+    def room_for(self, records: bytes) -> int:
+        """Grow `foreign` and `verdict_buffer` to hold one entry per record of `records` (whole
+        `bus.wire` records, as bytes: numba reads them without a numpy array made of them); how many
+        records that is."""
+        count = len(records) // RECORD_SIZE
+        if self.foreign.size < count:
+            self.foreign = np.zeros(max(count, 2 * self.foreign.size), dtype=np.int64)
+            self.verdict_buffer = np.zeros(self.foreign.size, dtype=np.int8)
+        return count
 
     def receive_payload(self, m: int, payload: bytes) -> None:
         """Check and decode one data frame of message m."""

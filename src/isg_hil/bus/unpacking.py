@@ -32,11 +32,11 @@ def _physical(bits, layout, s):
 
 @compiled
 def unpack_signals(data, first, end, layout, conversion, check_range, out):
-    """Decode signal rows `first`..`end`-1 of the little-endian payload `data` (uint8) into
+    """Decode signal rows `first`..`end`-1 of the little-endian payload `data` (uint8 array or bytes) into
     `out[first:end]`, in SI units. With `check_range`, nothing is written and False returned when a
     signal's physical value lies outside its DBC range."""
     bits = np.int64(0)                # int64 throughout (bit 63 wraps alike compiled and not)
-    for i in range(data.size):
+    for i in range(len(data)):
         bits |= np.int64(data[i]) << np.int64(8 * i)
     if check_range:
         for s in range(first, end):

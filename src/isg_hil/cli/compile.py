@@ -23,14 +23,19 @@ def compile_core(args) -> int:
     from isg_hil.bus.packing import FramePacker
     from isg_hil.bus.supervision import Supervision
     from isg_hil.diag.monitors import Monitors
+    from isg_hil.options import RunOptions
+    from isg_hil.shell.hcu import HcuNode
 
     if not jit.ENABLED:
         print("isg-hil: the model runs as plain Python here: nothing to compile", file=sys.stderr)
         return 0
     started = time.perf_counter()
-    sim.compile_core(config.load_calibration(args.ecus))
-    # and what the plant and the HCU compile beside it: frame packing, receive supervision, DTC monitors
+    cal = config.load_calibration(args.ecus)
+    sim.compile_core(cal)
+    # and what the plant and the HCU compile beside it: frame packing, receive supervision, the HCU's
+    # cycle on frames, DTC monitors
     contract = BusContract(None)
+    HcuNode(None, contract, sim.Hcu(cal, RunOptions()), RunOptions().cycle_s)
     FramePacker(contract.commands)
     Supervision(contract.status)
     Monitors(contract, config.load_table(args.ecus, "hcu", "diagnostics", config.HcuDiagnostics))

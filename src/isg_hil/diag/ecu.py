@@ -56,12 +56,15 @@ class DiagnosticServer:
 
     def cycle(self, supervision, status, commands, established: bool, flags: int, cycles: int) -> None:
         """One HCU cycle: the monitors on the status messages' `supervision` (`bus.supervision`),
-        then the UDS requests that came."""
+        then the UDS requests that came. `status` and `commands` are the HCU's records
+        (`records.STATUS`, `records.COMMANDS` elements, read by field name); `commands` is None
+        before the first commands."""
         self.monitors.run(self.memory, supervision, status, commands, established)
         self.live_values = {
-            dids.SOC: status.soc, dids.ENGINE_MODE: int(commands.engine_mode) if commands else 0,
-            dids.ISG_MODE: int(commands.isg_mode) if commands else 0, dids.STRATEGY: self.strategy_code,
-            dids.DEGRADED: flags, dids.CYCLES: cycles, "vehicle_moving": status.vehicle_speed > 0.1}
+            dids.SOC: float(status["soc"]),
+            dids.ENGINE_MODE: int(commands["engine_mode"]) if commands is not None else 0,
+            dids.ISG_MODE: int(commands["isg_mode"]) if commands is not None else 0, dids.STRATEGY: self.strategy_code,
+            dids.DEGRADED: flags, dids.CYCLES: cycles, "vehicle_moving": bool(status["vehicle_speed"] > 0.1)}
         now = self.clock()
         for payload, functional in self.transport.process():
             for answer in self.server.handle(payload, functional, now):

@@ -34,43 +34,50 @@ NOT_RUN, PASSED, FAILED = -1, 0, 1       # a monitor's result in one cycle
 LOST, E2E, RANGE = range(3)             # the columns of a peer's results
 
 
+# columns of `peer_results`' scratch rows (one per peer)
+SILENT, FRESH, FAILED_E2E, FAILED_RANGE, STILL_BAD_E2E, STILL_BAD_RANGE = range(SCRATCH_COLUMNS := 6)
+
+
 @compiled
-def peer_results(counts, times, peer_of, established, seen, bad, out):
+def peer_results(counts, times, peer_of, established, seen, bad, watched, scratch, out):
     """This cycle's result (NOT_RUN, PASSED or FAILED) of each peer's lost, e2e and range monitor
     into the rows of `out`, from the supervision's arrays (`bus.supervision`); `peer_of[m]`: the
     peer of message row m, or -1. `seen[m, k]` and `bad[m, k]` are what the e2e (k = 0) and the
     range (k = 1) monitor remember of message m: its error total at the last cycle, and whether
-    its last event was an error. Returns per message row whether a valid frame was used this cycle."""
+    its last event was an error. `scratch`: a (peers, SCRATCH_COLUMNS) bool work space. Returns
+    whether a valid frame of one of the message rows `watched` was used this cycle."""
     peers = out.shape[0]
-    silent = np.zeros(peers, dtype=np.bool_)
-    fresh_of = np.zeros(peers, dtype=np.bool_)
-    failed = np.zeros((peers, 2), dtype=np.bool_)
-    still_bad = np.zeros((peers, 2), dtype=np.bool_)
-    used = np.zeros(peer_of.size, dtype=np.bool_)
+    scratch[:, :] = False
+    watched_used = False
     for m in range(peer_of.size):
-        used[m] = times[m, SILENT_S] == 0.0 and counts[m, EVER_VALID] == 1
+        used = times[m, SILENT_S] == 0.0 and counts[m, EVER_VALID] == 1
+        if used:
+            for w in watched:
+                watched_used |= w == m
         p = peer_of[m]
         if p < 0:
             continue
-        silent[p] |= times[m, UNHEARD_S] >= times[m, TIMEOUT_S]
-        fresh_of[p] |= used[m]
+        scratch[p, SILENT] |= times[m, UNHEARD_S] >= times[m, TIMEOUT_S]
+        scratch[p, FRESH] |= used
         totals = (counts[m, CRC_ERRORS] + counts[m, COUNTER_ERRORS] + counts[m, LENGTH_ERRORS], counts[m, RANGE_ERRORS])
         for k in range(2):
             if totals[k] > seen[m, k]:
-                failed[p, k] = True
+                scratch[p, FAILED_E2E + k] = True
                 bad[m, k] = True
-            elif used[m]:
+            elif used:
                 bad[m, k] = False
             seen[m, k] = totals[k]
-            still_bad[p, k] |= bad[m, k]
-    awake = peers - np.sum(silent)
+            scratch[p, STILL_BAD_E2E + k] |= bad[m, k]
+    awake = peers - np.sum(scratch[:, SILENT])
     for p in range(peers):
+        silent = scratch[p, SILENT]
         out[p, LOST] = NOT_RUN
-        if established and awake - (not silent[p]) > 0:
-            out[p, LOST] = FAILED if silent[p] else PASSED
+        if established and awake - (not silent) > 0:
+            out[p, LOST] = FAILED if silent else PASSED
         for k in range(2):
-            out[p, E2E + k] = FAILED if failed[p, k] else PASSED if fresh_of[p] and not still_bad[p, k] else NOT_RUN
-    return used
+            out[p, E2E + k] = (FAILED if scratch[p, FAILED_E2E + k] else
+                               PASSED if scratch[p, FRESH] and not scratch[p, STILL_BAD_E2E + k] else NOT_RUN)
+    return watched_used
 
 
 class _Peer:
@@ -88,22 +95,24 @@ class Monitors:
         self.peers = [_Peer(node) for node in nodes]
         self.peer_of = np.array([nodes.index(c.sender) if c.sender in PEER_CODES else -1 for c in contract.status],
                                 dtype=np.int64)
-        self.bms_status = [m for m, c in enumerate(contract.status) if "soc" in {b.field for b in c.bindings}]
+        self.bms_status = np.array([m for m, c in enumerate(contract.status) if "soc" in {b.field for b in c.bindings}],
+                                   dtype=np.int64)
         self.soc_low, self.soc_high = settings.soc_window.low, settings.soc_window.high
         # what the e2e and range monitors remember of each message, kept across restarts of the HCU
         self.seen = np.zeros((len(contract.status), 2), dtype=np.int64)
         self.bad = np.zeros((len(contract.status), 2), dtype=np.bool_)
         self.results = np.zeros((len(self.peers), 3), dtype=np.int64)
+        self.scratch = np.zeros((len(self.peers), SCRATCH_COLUMNS), dtype=np.bool_)
         nothing = np.zeros(0, dtype=np.int64)          # loads (or compiles) it now, not in a real-time cycle
-        peer_results(np.zeros((0, COUNT_COLUMNS), dtype=np.int64), np.zeros((0, TIME_COLUMNS)), nothing, False, self.seen[:0], self.bad[:0],
-                     self.results[:0])
+        peer_results(np.zeros((0, COUNT_COLUMNS), dtype=np.int64), np.zeros((0, TIME_COLUMNS)), nothing, False,
+                     self.seen[:0], self.bad[:0], nothing, self.scratch[:0], self.results[:0])
 
     def run(self, memory: FaultMemory, supervision: Supervision, status, commands, established: bool) -> None:
         """This cycle's test result of every monitor, into `memory`; `supervision` holds the status
         messages in the order of the contract's."""
         report = memory.report
-        used = peer_results(supervision.counts, supervision.times, self.peer_of, established, self.seen, self.bad,
-                            self.results)
+        bms_used = peer_results(supervision.counts, supervision.times, self.peer_of, established, self.seen, self.bad,
+                                self.bms_status, self.scratch, self.results)
         for peer, (lost, e2e, range_) in zip(self.peers, self.results.tolist()):
             if lost != NOT_RUN:
                 report(peer.lost, lost == FAILED)
@@ -111,8 +120,9 @@ class Monitors:
                 report(peer.e2e, e2e == FAILED)
             if range_ != NOT_RUN:
                 report(peer.range, range_ == FAILED)
-        if any(used[m] for m in self.bms_status):
-            report("soc:low", status.soc <= self.soc_low)
-            report("soc:high", status.soc >= self.soc_high)
+        if bms_used:
+            soc = float(status["soc"])
+            report("soc:low", soc <= self.soc_low)
+            report("soc:high", soc >= self.soc_high)
             if commands is not None:
-                report("contactor", bool(commands.contactor_request) and not status.contactor_closed)
+                report("contactor", bool(commands["contactor_request"]) and not status["contactor_closed"])

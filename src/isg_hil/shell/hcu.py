@@ -2,10 +2,12 @@
 
 Every HCU cycle (10 ms of simulated time, 10 ms / K of wall time): drain the bus, check each
 status frame (length, CRC, alive counter, range) and decode the fresh ones, all in one compiled
-call (`isg_hil.bus.supervision`), into the `VehicleStatus` of the last valid values; supervise each
+call (`isg_hil.bus.supervision`), into the status record of the last valid values; supervise each
 status message (3 cycles without a fresh frame: timed out); run the strategy (`sim.Hcu`: the
 compiled `hcu_step` a sweep runs, on the status record); encode the four command messages with
-their counters and CRCs and send them.
+their counters and CRCs and send them. With our compiled strategy all of that but the socket is one
+compiled call (`shell.hcu_cycle`); a strategy written in Python (`step(VehicleStatus) ->
+HcuCommands`) runs between its two halves.
 
 It sends nothing until it has seen every status message once (a real HCU waits for its peers
 before it commands them). A frame with a signal outside its DBC range counts as a corrupt one.
@@ -22,8 +24,12 @@ again as at power-up (new operation cycle, waiting for its peers, counters from 
 
 from __future__ import annotations
 
-import can
+import operator
 
+import can
+import numpy as np
+
+from isg_hil import records
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.packing import FramePacker
 from isg_hil.bus.supervision import Supervision
@@ -31,7 +37,8 @@ from isg_hil.bus.unpacking import SignalTable
 from isg_hil.bus.wire import RECORD, RECORD_SIZE, message_of
 from isg_hil.realtime.loop import EventClock, HeldCollector, try_realtime_priority
 from isg_hil.shell.common import ShellError, StopFlag, drain_records, send_payloads
-from isg_hil.signals import IsgMode, VehicleStatus
+from isg_hil.shell.hcu_cycle import RESULTS, FieldSlots, command_payloads, hcu_frames_cycle, hcu_inputs
+from isg_hil.signals import VehicleStatus
 from isg_hil.sim import Hcu
 
 ISG_NEEDS = ("EMS", "MCU", "BMS")     # senders without whose status the ISG is switched off
@@ -48,12 +55,21 @@ class HcuNode:
         self.cycle_s, self.time_scale = cycle_s, time_scale
         self.timeout_cycles = timeout_cycles
         self.stop = stop if stop is not None else StopFlag()
-        self.isg_needs = [m for m, c in enumerate(contract.status) if c.sender in ISG_NEEDS]
+        self.isg_needs = np.array([m for m, c in enumerate(contract.status) if c.sender in ISG_NEEDS], dtype=np.int64)
         self.status_table = SignalTable(contract.status)
-        self.read_status = self.status_table.reader(VehicleStatus.__slots__)
+        self.status_rows = np.array([self.status_table.row_of[n] for n in VehicleStatus.__slots__], dtype=np.int64)
         self.command_packer = FramePacker(contract.commands)
         self.command_ids = [c.frame_id for c in contract.commands]
-        self.command_indices = list(range(len(contract.commands)))
+        self.command_lengths = self.command_packer.lengths
+        # the records the cycle works on, and where their fields lie
+        self.status_record = np.zeros(1, dtype=records.STATUS)
+        self.status_slots = FieldSlots(self.status_record, VehicleStatus.__slots__)
+        self.command_record = np.zeros(1, dtype=records.COMMANDS)
+        self.command_slots = FieldSlots(self.command_record, [field for _, _, field in self.command_packer.names])
+        self.command_values = np.zeros(len(self.command_packer.names))
+        self._command_fields = operator.attrgetter(*records.COMMANDS.names)
+        self.payloads = memoryview(self.command_packer.out).cast("B")     # bytes of the packed frames
+        self.results = np.zeros(RESULTS, dtype=np.int64)
         self._peer_bits: list[tuple[int, int]] | None = None      # (frame ID, DID 0104 bit), at first use
         self.diag = diag                     # an isg_hil.diag.DiagnosticServer, or None
         self.cycles = 0
@@ -61,41 +77,89 @@ class HcuNode:
         self.isg_inhibited_cycles = 0
         self.resets = 0
         self.power_up()
+        self._load_cycle()
 
     def power_up(self) -> None:
         """The state of a freshly started HCU: defaults, no peer heard, counters from zero."""
         self.supervision = Supervision(self.contract.status, self.timeout_cycles, self.status_table)
-        self.status = self.decoded_status()
-        self.counters = {c.frame_id: 0 for c in self.contract.commands}
+        self.status_slots.put(self.supervision.values, self.status_rows)
+        self.counters = np.zeros(len(self.contract.commands), dtype=np.int64)
         self.last_cmd = None
         self.cycles_since_start = 0
+        self._bind()
 
-    def receive(self) -> None:
-        """Check and decode every status frame the bus holds (one compiled call); a UDS frame goes
-        to the diagnostic server."""
+    def _bind(self) -> None:
+        """The arrays the compiled cycle works on, in its arguments' order (again after a power-up,
+        or when the supervision grew its buffers for a larger batch of frames)."""
+        sup, st, cm, packer = self.supervision, self.status_slots, self.command_slots, self.command_packer
+        self._supervision_arrays = (sup.slot_of_id, sup.frames, sup.crc_tables, sup.first, sup.end, sup.table.layout,
+                                    sup.table.conversion, sup.counts, sup.times, sup.values, sup.foreign,
+                                    sup.verdict_buffer)
+        self._status_arrays = (sup.valid, self.isg_needs, self.status_rows, st.table, st.floats, st.ints, st.bools,
+                               self.status_record, self.results)
+        self._command_arrays = (self.command_record, cm.table, cm.floats, cm.ints, cm.bools, self.command_values,
+                                packer.signals, packer.messages, packer.crc_tables, self.counters, packer.out)
+        self._bound_foreign = sup.foreign
+
+    def _load_cycle(self) -> None:
+        """Load (or compile) this strategy's compiled cycle now, not in the first real-time cycle: a
+        call on no frames and no time, which changes nothing (no message is valid yet)."""
+        core = getattr(self.strategy, "core", None)
+        if core is not None:
+            hcu_frames_cycle(b"", *self._supervision_arrays, 0.0, *self._status_arrays, *core, *self._command_arrays)
+        else:
+            hcu_inputs(b"", *self._supervision_arrays, 0.0, *self._status_arrays)
+            command_payloads(False, *self._command_arrays[:-2], self.counters[:0], self.command_packer.out)
+
+    @property
+    def status(self) -> VehicleStatus:
+        """The status the strategy planned on last (the last valid value of every status signal, the
+        DBC start value before the first; the ISG limits zero while a peer it needs is lost)."""
+        return records.as_dataclass(self.status_record[0], VehicleStatus)
+
+    def _drain(self) -> bytes:
         try:
-            records = drain_records(self.bus)
+            return drain_records(self.bus)
         except Exception as exc:  # each backend has its own way to say the bus is gone
             raise BusLost(f"the bus {self.bus.channel_info} went away: {exc}") from None
-        for r in self.supervision.receive(records):
-            stamp, frame_id, flags, dlc, data = RECORD.unpack_from(records, r * RECORD_SIZE)
-            if self.diag is not None and self.diag.wants(frame_id):
-                self.diag.on_frame(message_of(stamp, frame_id, flags, data[:dlc]))
 
-    def decoded_status(self) -> VehicleStatus:
-        """The last valid value of every status signal (the DBC start value before the first)."""
-        return VehicleStatus(*self.read_status(self.supervision.values))
+    def _foreign(self, records_: bytes, n: int) -> None:
+        """The records that are not status frames: a UDS frame goes to the diagnostic server."""
+        if self.diag is None:
+            return
+        for r in self.supervision.foreign[:n].tolist():
+            stamp, frame_id, flags, dlc, data = RECORD.unpack_from(records_, r * RECORD_SIZE)
+            if self.diag.wants(frame_id):
+                self.diag.on_frame(message_of(stamp, frame_id, flags, data[:dlc]))
 
     def step(self) -> bool:
         """One HCU cycle; False while it is still waiting for its peers."""
-        self.receive()
-        self.status = self.decoded_status()
-        valid = self.supervision.tick(self.cycle_s)
-        established = self.supervision.all_ever_valid
-        isg_lost = established and self.control(valid)
+        received = self._drain()
+        sup = self.supervision
+        count = sup.room_for(received)
+        if sup.foreign is not self._bound_foreign:
+            self._bind()
+        core = getattr(self.strategy, "core", None)
+        if core is not None:
+            bad = hcu_frames_cycle(received, *self._supervision_arrays, self.cycle_s, *self._status_arrays, *core,
+                                   *self._command_arrays)
+        else:
+            hcu_inputs(received, *self._supervision_arrays, self.cycle_s, *self._status_arrays)
+        sup.verdicts = sup.verdict_buffer[:count]
+        foreign, established, isg_lost = self.results.tolist()     # FOREIGN_RECORDS, ESTABLISHED, ISG_LOST
+        established, isg_lost = bool(established), bool(established and isg_lost)
+        sup.all_ever_valid = established
+        if foreign:
+            self._foreign(received, foreign)
+        if established:
+            if core is None:             # a strategy in Python, between the compiled cycle's two halves
+                self.command_record[0] = self._command_fields(self.strategy.step(self.status))
+                bad = command_payloads(isg_lost, *self._command_arrays)
+            self.control(bad, isg_lost)
         self.cycles_since_start += 1
         if self.diag is not None:
-            self.diag.cycle(self.supervision, self.status, self.last_cmd, established,
+            valid = sup.valid
+            self.diag.cycle(sup, self.status_record[0], self.last_cmd, established,
                             self.degraded_flags(valid, established, isg_lost), self.cycles_since_start)
             if self.diag.server.reset_requested is not None:
                 self.diag.server.reset_requested = None
@@ -112,37 +176,37 @@ class HcuNode:
 
     def degraded_flags(self, valid, established: bool, isg_lost: bool) -> int:
         """DID 0104's bits; `valid[m]`: status message m is valid."""
-        from isg_hil.diag.dids import ISG_INHIBITED, PEER_BITS, WAITING_FOR_PEERS
-
         if self._peer_bits is None:
+            from isg_hil.diag.dids import ISG_INHIBITED, PEER_BITS, WAITING_FOR_PEERS
+
+            self._flag_bits = WAITING_FOR_PEERS, ISG_INHIBITED
             self._peer_bits = [(m, 1 << PEER_BITS.index(c.sender)) for m, c in enumerate(self.contract.status)
                                if c.sender in PEER_BITS]
-        flags = 0 if established else WAITING_FOR_PEERS
-        flags |= ISG_INHIBITED if isg_lost else 0
+        waiting, inhibited = self._flag_bits
+        flags = 0 if established else waiting
+        flags |= inhibited if isg_lost else 0
+        valid = valid.tolist()
         for m, bit in self._peer_bits:
             if not valid[m]:
                 flags |= bit
         return flags
 
-    def control(self, valid) -> bool:
-        """Strategy and command frames; True when the ISG was planned out (a peer it needs is lost).
-        `valid[m]`: status message m is valid."""
-        isg_lost = not all(valid[m] for m in self.isg_needs)
-        if isg_lost:                      # plan without the ISG: the engine takes the whole demand
-            self.status.isg_motor_limit = self.status.isg_generator_limit = 0.0
-            self.isg_inhibited_cycles += 1
-        cmd = self.strategy.step(self.status)
+    def control(self, bad: int, isg_lost: bool) -> None:
+        """Send the command frames the cycle packed (`bad`: -1, or the packer row of a value that is
+        not finite)."""
         if isg_lost:
-            cmd.isg_mode, cmd.isg_torque_request = IsgMode.OFF, 0.0
-        frames = self.command_frames(cmd)
+            self.isg_inhibited_cycles += 1
+        if bad >= 0:
+            message, signal, field = self.command_packer.names[bad]
+            raise ValueError(f"{message}.{signal}: {field} = {float(self.command_values[bad])!r} is not a finite value")
+        frames = self.command_frames(self.command_record)
         try:
             send_payloads(self.bus, frames)
         except (can.CanError, OSError) as exc:
             raise BusLost(f"cannot send the command frames on {self.bus.channel_info}: {exc}") from None
         self.sent += len(frames)
         self.cycles += 1
-        self.last_cmd = cmd
-        return isg_lost
+        self.last_cmd = self.command_record[0]
 
     def send_diagnostic(self, msg: can.Message) -> None:
         try:
@@ -150,13 +214,11 @@ class HcuNode:
         except (can.CanError, OSError) as exc:
             raise BusLost(f"cannot send a UDS frame on {self.bus.channel_info}: {exc}") from None
 
-    def command_frames(self, cmd) -> list[tuple[int, bytes]]:
-        """(ID, payload) of each command frame, each with its message's next alive counter and its CRC."""
-        counters = self.counters
-        payloads = self.command_packer.encode(cmd, self.command_indices, [counters[i] for i in self.command_ids])
-        for frame_id in self.command_ids:
-            counters[frame_id] += 1
-        return list(zip(self.command_ids, payloads))
+    def command_frames(self, commands) -> list[tuple[int, bytes]]:
+        """(ID, payload) of each command frame of this cycle, as packed (each with its message's alive
+        counter and its CRC) from the `commands` record."""
+        payloads, lengths = self.payloads, self.command_lengths
+        return [(frame_id, bytes(payloads[8 * k: 8 * k + lengths[k]])) for k, frame_id in enumerate(self.command_ids)]
 
     def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
         """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""
