@@ -138,14 +138,61 @@ def test_stream_percentiles_stay_within_a_bin_in_bounded_memory():
 def test_the_message_book_counts_periods_exactly_without_keeping_every_frame():
     from isg_hil.shell.common import MessageBook
 
-    book = MessageBook(["A"])
+    book = MessageBook(["A"], [0.010])
     t = 0.0
     for k in range(10_000):
         t += 0.010 if k % 50 else 0.014                   # 2 % of the periods 14 ms
-        book.on_sent("A", round(t, 3))
+        book.sent([0], round(t, 3), t)
     s = book.summary()["A"]
     assert s["sent"] == 10_000 and s["period_ms_median"] == 10.0 and s["period_ms_p99"] == 14.0
-    assert len(book.recent["A"]) == 21 and len(book.periods_us["A"]) <= 3
+    assert len(book.recent("A")) == 21 and len(book.periods_us[0]) <= 3
+    assert book.period_errors()["A"]["max"] == 4.0 and book.period_errors()["A"]["p50"] == 0.0
+
+
+def test_the_message_book_folds_to_what_counting_frame_by_frame_gives():
+    """Random events of three messages (two sent, one received), some in one call, across many
+    folds and a restart of the wall periods: the counts, periods, period errors and recent times
+    are those of a book that counts each frame as it comes."""
+    from collections import Counter, deque
+
+    from isg_hil.shell.common import MessageBook
+
+    rng = np.random.default_rng(3)
+    names, cycle_s, scale = ["S1", "S2", "R"], [0.01, 0.1, 0.01], 3.0
+    book = MessageBook(names, cycle_s, scale)
+    last, last_wall = {}, {}
+    periods, errors = [Counter() for _ in names], [Counter() for _ in names]
+    recent = [deque(maxlen=MessageBook.RECENT) for _ in names]
+    sent, received = [0, 0, 0], [0, 0, 0]
+    t = wall = 0.0
+    for k in range(5000):
+        t += int(rng.integers(1, 12)) * 0.001
+        wall += t / scale * float(rng.uniform(0.9, 1.1)) * 0.001
+        if k == 2500:
+            book.restart_wall()
+            last_wall.clear()
+        if rng.random() < 0.3:
+            book.received(2, t)
+            received[2] += 1
+            events = [(2, None)]
+        else:
+            due = [m for m in (0, 1) if rng.random() < 0.7] or [0]
+            book.sent(due, t, wall)
+            events = [(m, wall) for m in due]
+        for m, w in events:
+            if m in last:
+                periods[m][round((t - last[m]) * 1e6)] += 1
+            last[m] = t
+            recent[m].append(t)
+            if w is not None:
+                sent[m] += 1
+                if m in last_wall:
+                    errors[m][round(abs((w - last_wall[m]) * scale - cycle_s[m]) * 1e6)] += 1
+                last_wall[m] = w
+    summary = book.summary()
+    assert [summary[n]["sent"] for n in names] == sent and [summary[n]["received"] for n in names] == received
+    assert book.periods_us == periods and book.period_error_us == errors
+    assert [list(book.recent(n)) for n in names] == [list(r) for r in recent]
 
 
 def test_memory_after_the_run_is_not_counted_as_growth():

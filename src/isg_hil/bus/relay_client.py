@@ -71,6 +71,10 @@ class RelayBus(can.BusABC):
         stamp, pack = time.time(), RECORD.pack
         self._write(b"".join(pack(stamp, frame_id, 0, len(data), data) for frame_id, data in frames), None)
 
+    def send_records(self, records: bytes) -> None:
+        """Send these `bus.wire` records as they are, in one write: frames a node stamped itself."""
+        self._write(records, None)
+
     def drain(self) -> list[tuple[float, int, int, bytes]]:
         """Every frame the socket holds now, as (timestamp, ID, flags, data) in bus order, without
         waiting and without a `can.Message` of each: what `recv(0.0)` until None would return, for

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from isg_hil.bus.e2e import COUNTER_MODULO
+from isg_hil.bus.fields import FieldSlots, put_fields
 from isg_hil.bus.packing import MAX_LENGTH, crc_tables
 from isg_hil.bus.unpacking import SignalTable, unpack_signals
 from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE, RECORD, RECORD_SIZE
@@ -132,6 +133,18 @@ def applied_values(valid, hold_last, first, end, values, safe, out):
     return all_valid
 
 
+@compiled
+def tick_and_apply(counts, times, dt, valid, hold_last, first, end, values, safe, applied, rows, table, floats,
+                   ints, bools):
+    """A receiver's cycle in one call: `tick_messages` by `dt`, `applied_values` into `applied`, and
+    those values into a record's fields (`bus.fields.put_fields`: field i = `applied[rows[i]]`).
+    Returns (every message valid, every message valid once)."""
+    ever = tick_messages(counts, times, dt, 0, valid.size, valid)
+    all_valid = applied_values(valid, hold_last, first, end, values, safe, applied)
+    put_fields(applied, rows, table, floats, ints, bools)
+    return all_valid, ever == valid.size
+
+
 class Supervision:
     """The receive supervision of the messages `codecs` (`MessageCodec`s, each with its own ID):
     `supervisors[m]` is message m's `MessageSupervisor`, `values` (rows of `table`) the last valid
@@ -198,6 +211,15 @@ class Supervision:
         whether all messages are valid."""
         return bool(applied_values(self.valid, hold_last, self.first, self.end, self.values, self.table.safe_values,
                                    out))
+
+    def tick_and_apply(self, dt: float, hold_last: np.ndarray, applied: np.ndarray, rows: np.ndarray,
+                       slots: FieldSlots) -> bool:
+        """`tick(dt)`, then `applied(hold_last, applied)`, then the applied values into the record of
+        `slots` (field i = `applied[rows[i]]`), in one compiled call; whether all messages are valid."""
+        valid, self.all_ever_valid = tick_and_apply(self.counts, self.times, dt, self.valid, hold_last, self.first,
+                                                    self.end, self.values, self.table.safe_values, applied, rows,
+                                                    *slots.views)
+        return valid
 
     def tick(self, dt: float) -> np.ndarray:
         """One receiver cycle of `dt` s for every message: whether each is valid (not timed out).

@@ -11,7 +11,7 @@ from collections import Counter, deque
 import can
 import numpy as np
 
-from isg_hil.bus.wire import RECORD, flags_of
+from isg_hil.bus.wire import RECORD, flags_of, message_of
 from isg_hil.errors import UserError
 
 
@@ -68,6 +68,19 @@ def send_payloads(bus: can.BusABC, frames: list[tuple[int, bytes]]) -> None:
         send_frames(bus, [frame(frame_id, payload) for frame_id, payload in frames])
 
 
+def send_records(bus: can.BusABC, records: bytes) -> None:
+    """Send these `bus.wire` records (frames sent, each with its own timestamp) in order: in one
+    write where the bus takes records (the embedded bus's `send_records`), else as `can.Message`s."""
+    if not records:
+        return
+    raw = getattr(bus, "send_records", None)
+    if raw is not None:
+        raw(records)
+    else:
+        send_frames(bus, [message_of(stamp, frame_id, flags, data[:dlc], rx=False)
+                          for stamp, frame_id, flags, dlc, data in RECORD.iter_unpack(records)])
+
+
 def drain(bus: can.BusABC) -> list[tuple[float, int, int, bytes]]:
     """Every frame the bus has now, as (timestamp, ID, flags of `bus.wire`, data), in bus order:
     the embedded bus's `drain` (no `can.Message` made of each), else `recv(0.0)` until None."""
@@ -98,61 +111,120 @@ def _percentiles_ms(counts_us: Counter, qs) -> list[float]:
     return [values[int(np.searchsorted(cumulative, q * (cumulative[-1] - 1), side="right"))] / 1e3 for q in qs]
 
 
+def _count_pairs(counters: list[Counter], messages: np.ndarray, values: np.ndarray) -> None:
+    """`counters[m][v] += 1` for every pair (messages[i], values[i]), in one numpy pass."""
+    if not messages.size:
+        return
+    pairs, counts = np.unique(np.stack([messages, values]), axis=1, return_counts=True)
+    for (m, value), count in zip(pairs.T.tolist(), counts.tolist()):
+        counters[m][value] += count
+
+
+def _previous(messages: np.ndarray, times: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """For events sorted by message (in filing order within one), each one's previous time: the
+    event before it of its message, or `last[m]` (NaN: none yet); `last` then holds each message's
+    latest time."""
+    first = np.ones(messages.size, dtype=np.bool_)
+    first[1:] = messages[1:] != messages[:-1]
+    previous = np.empty_like(times)
+    previous[1:] = times[:-1]
+    previous[first] = last[messages[first]]
+    latest = np.ones(messages.size, dtype=np.bool_)
+    latest[:-1] = first[1:]
+    last[messages[latest]] = times[latest]
+    return previous
+
+
 class MessageBook:
-    """Per message: frames sent and received, and their periods (simulated time), in bounded memory:
-    the periods are multiples of the plant step, so a count per period (in us) holds them exactly."""
+    """Per message: frames sent and received, their periods (simulated time) and, for frames sent,
+    the error of each period against the DBC cycle time as they left (wall time times the time
+    scale), in bounded memory: the periods are multiples of the plant step, so a count per period
+    (in us) holds them exactly. The loop files an event's frames with one call (`sent`, `received`:
+    a list append each); the book folds them into its counts in one numpy pass every `FOLD_EVERY`
+    frames and before each reading, instead of a Python call per frame."""
 
     RECENT = 21                          # the dashboard's period: the median of the last 20
+    FOLD_EVERY = 512
 
-    def __init__(self, names):
-        self.sent = dict.fromkeys(names, 0)
-        self.received = dict.fromkeys(names, 0)
-        self.last: dict[str, float | None] = dict.fromkeys(names)
-        self.periods_us: dict[str, Counter] = {n: Counter() for n in names}
-        self.recent: dict[str, deque] = {n: deque(maxlen=self.RECENT) for n in names}
+    def __init__(self, names, cycle_s=None, time_scale: float = 1.0):
+        self.names = list(names)
+        self.index = {name: m for m, name in enumerate(self.names)}
+        n = len(self.names)
+        self.cycle_s = np.asarray(cycle_s if cycle_s is not None else np.zeros(n), dtype=np.float64)
+        self.time_scale = time_scale
+        self.sent_count = np.zeros(n, dtype=np.int64)
+        self.received_count = np.zeros(n, dtype=np.int64)
+        self.last_t = np.full(n, np.nan)
+        self.last_wall = np.full(n, np.nan)
+        self.periods_us = [Counter() for _ in range(n)]
+        self.period_error_us = [Counter() for _ in range(n)]
+        self._recent = [deque(maxlen=self.RECENT) for _ in range(n)]
+        self.pending: list[tuple[int, float, float]] = []      # (message, t, wall; NaN for a frame received)
         self.unknown_frames = 0
         self.diagnostic_frames = 0           # UDS frames between a tester and the HCU (DBC diagnostic messages)
-        self.last_wall: dict[str, float | None] = dict.fromkeys(names)
-        self.period_error_us: dict[str, Counter] = {n: Counter() for n in names}
 
-    def _seen(self, name: str, t: float) -> None:
-        last = self.last[name]
-        if last is not None:
-            self.periods_us[name][round((t - last) * 1e6)] += 1
-        self.last[name] = t
-        self.recent[name].append(t)
+    def sent(self, messages: list[int], t: float, wall: float) -> None:
+        """Frames of `messages` (indices into `names`) left at simulated `t`, wall time `wall`."""
+        self.pending += [(m, t, wall) for m in messages]
+        if len(self.pending) >= self.FOLD_EVERY:
+            self.fold()
 
-    def on_sent(self, name: str, t: float) -> None:
-        self.sent[name] += 1
-        self._seen(name, t)
+    def received(self, m: int, t: float) -> None:
+        """A frame of message m came, filed at simulated `t`."""
+        self.pending.append((m, t, np.nan))
+        if len(self.pending) >= self.FOLD_EVERY:
+            self.fold()
 
-    def on_sent_wall(self, name: str, wall: float, cycle_s: float, time_scale: float) -> None:
-        """The wall time a frame left: its period against the DBC cycle time, in simulated time."""
-        last = self.last_wall[name]
-        if last is not None:
-            self.period_error_us[name][round(abs((wall - last) * time_scale - cycle_s) * 1e6)] += 1
-        self.last_wall[name] = wall
+    def restart_wall(self) -> None:
+        """Periods against the cycle time count from here (the run's start)."""
+        self.fold()
+        self.last_wall[:] = np.nan
+
+    def fold(self) -> None:
+        if not self.pending:
+            return
+        events = np.array(self.pending, dtype=np.float64)
+        self.pending = []
+        order = np.argsort(events[:, 0], kind="stable")
+        messages, t, wall = events[order, 0].astype(np.int64), events[order, 1], events[order, 2]
+        out = ~np.isnan(wall)
+        self.sent_count += np.bincount(messages[out], minlength=self.sent_count.size)
+        self.received_count += np.bincount(messages[~out], minlength=self.received_count.size)
+        previous = _previous(messages, t, self.last_t)
+        known = ~np.isnan(previous)
+        _count_pairs(self.periods_us, messages[known], np.rint((t[known] - previous[known]) * 1e6).astype(np.int64))
+        sent, left = messages[out], wall[out]
+        previous = _previous(sent, left, self.last_wall)
+        known = ~np.isnan(previous)
+        sent, left, previous = sent[known], left[known], previous[known]
+        errors = np.abs((left - previous) * self.time_scale - self.cycle_s[sent])
+        _count_pairs(self.period_error_us, sent, np.rint(errors * 1e6).astype(np.int64))
+        for m in np.unique(messages).tolist():
+            self._recent[m].extend(t[messages == m][-self.RECENT:].tolist())
+
+    def recent(self, name: str) -> deque:
+        """The simulated times of the last `RECENT` frames of message `name`."""
+        self.fold()
+        return self._recent[self.index[name]]
 
     def period_errors(self) -> dict:
         """Per message sent: p50, p99 and max of |period - cycle time| as the frames left (wall time
         times the time scale), in ms; None for a message without two frames."""
+        self.fold()
         out = {}
-        for name, counts in self.period_error_us.items():
+        for name, counts in zip(self.names, self.period_error_us):
             if counts:
                 p50, p99 = _percentiles_ms(counts, (0.5, 0.99))
                 out[name] = {"p50": round(p50, 3), "p99": round(p99, 3), "max": round(max(counts) / 1e3, 3)}
         return out
 
-    def on_received(self, name: str, t: float) -> None:
-        self.received[name] += 1
-        self._seen(name, t)
-
     def summary(self) -> dict:
+        self.fold()
         out = {}
-        for name in self.sent:
+        for m, name in enumerate(self.names):
             median = p99 = None
-            if self.periods_us[name]:
-                median, p99 = (round(p, 3) for p in _percentiles_ms(self.periods_us[name], (0.5, 0.99)))
-            out[name] = {"sent": self.sent[name], "received": self.received[name],
+            if self.periods_us[m]:
+                median, p99 = (round(p, 3) for p in _percentiles_ms(self.periods_us[m], (0.5, 0.99)))
+            out[name] = {"sent": int(self.sent_count[m]), "received": int(self.received_count[m]),
                          "period_ms_median": median, "period_ms_p99": p99}
         return out

@@ -275,6 +275,10 @@ class FaultInjector:
                            is_extended_id=False, timestamp=msg.timestamp)
         return msg
 
+    def touches(self, frame_id: int) -> bool:
+        """Whether `outgoing` may change or hold a frame of `frame_id` now (else it returns it as is)."""
+        return bool(self.disconnected) or frame_id in self.by_message
+
     def incoming_allowed(self) -> bool:
         """False while the HCU is disconnected: its frames do not reach the bench."""
         return not self.disconnected

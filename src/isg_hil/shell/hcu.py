@@ -37,7 +37,8 @@ from isg_hil.bus.unpacking import SignalTable
 from isg_hil.bus.wire import RECORD, RECORD_SIZE, message_of
 from isg_hil.realtime.loop import EventClock, HeldCollector, try_realtime_priority
 from isg_hil.shell.common import ShellError, StopFlag, drain_records, send_payloads
-from isg_hil.shell.hcu_cycle import RESULTS, FieldSlots, command_payloads, hcu_frames_cycle, hcu_inputs
+from isg_hil.bus.fields import FieldSlots
+from isg_hil.shell.hcu_cycle import RESULTS, command_payloads, hcu_frames_cycle, hcu_inputs
 from isg_hil.signals import VehicleStatus
 from isg_hil.sim import Hcu
 
@@ -61,6 +62,7 @@ class HcuNode:
         self.command_packer = FramePacker(contract.commands)
         self.command_ids = [c.frame_id for c in contract.commands]
         self.command_lengths = self.command_packer.lengths
+        self.all_commands = np.arange(len(contract.commands), dtype=np.int64)     # each cycle sends them all
         # the records the cycle works on, and where their fields lie
         self.status_record = np.zeros(1, dtype=records.STATUS)
         self.status_slots = FieldSlots(self.status_record, VehicleStatus.__slots__)
@@ -95,10 +97,9 @@ class HcuNode:
         self._supervision_arrays = (sup.slot_of_id, sup.frames, sup.crc_tables, sup.first, sup.end, sup.table.layout,
                                     sup.table.conversion, sup.counts, sup.times, sup.values, sup.foreign,
                                     sup.verdict_buffer)
-        self._status_arrays = (sup.valid, self.isg_needs, self.status_rows, st.table, st.floats, st.ints, st.bools,
-                               self.status_record, self.results)
-        self._command_arrays = (self.command_record, cm.table, cm.floats, cm.ints, cm.bools, self.command_values,
-                                packer.signals, packer.messages, packer.crc_tables, self.counters, packer.out)
+        self._status_arrays = (sup.valid, self.isg_needs, self.status_rows, *st.views, self.status_record, self.results)
+        self._command_arrays = (self.command_record, *cm.views, self.command_values, packer.signals, packer.messages,
+                                packer.crc_tables, self.all_commands, self.counters, packer.out)
         self._bound_foreign = sup.foreign
 
     def _load_cycle(self) -> None:
@@ -109,7 +110,8 @@ class HcuNode:
             hcu_frames_cycle(b"", *self._supervision_arrays, 0.0, *self._status_arrays, *core, *self._command_arrays)
         else:
             hcu_inputs(b"", *self._supervision_arrays, 0.0, *self._status_arrays)
-            command_payloads(False, *self._command_arrays[:-2], self.counters[:0], self.command_packer.out)
+            command_payloads(False, *self._command_arrays[:-3], self.all_commands[:0], self.counters,
+                             self.command_packer.out)
 
     @property
     def status(self) -> VehicleStatus:

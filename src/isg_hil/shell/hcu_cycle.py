@@ -11,75 +11,22 @@ and encode the command frames with their counters and CRCs (`bus.packing.pack_fr
 only reads the socket, sends the payloads and serves the diagnostics.
 
 The status and commands records (`records.STATUS`, `records.COMMANDS`) are read and written here
-through views of their bytes: `FieldSlots` maps each field to its aligned 8-byte slot and its type.
+through views of their bytes (`bus.fields`).
 A strategy that is not the compiled one (a Python object with `step(VehicleStatus) ->
 HcuCommands`) runs between `hcu_inputs` and `command_payloads`, the same two halves.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
 from isg_hil import loop
-from isg_hil.bus.packing import pack_frames
+from isg_hil.bus.fields import pack_fields, put_fields
 from isg_hil.bus.supervision import receive_records, tick_messages
 from isg_hil.jit import compiled
 from isg_hil.signals import IsgMode
 
-FLOAT, INT, BOOL = 0, 1, 2                     # a field's type in its slot
 ISG_OFF = int(IsgMode.OFF)
 # hcu_inputs' results, in this order
 FOREIGN_RECORDS, ESTABLISHED, ISG_LOST = range(RESULTS := 3)
-
-
-class FieldSlots:
-    """Where fields `names` of a one-element aligned record array lie: `table[i]` = (type, slot) of
-    name i, the slot an index into `floats`, `ints` (8-byte words) or `bools` (bytes), three views
-    of the record's bytes."""
-
-    def __init__(self, array: np.ndarray, names):
-        if not isinstance(array, np.ndarray) or array.shape != (1,) or not array.dtype.isalignedstruct:
-            raise TypeError("FieldSlots needs a one-element aligned structured array")
-        self.bools = array.view(np.uint8)
-        self.floats, self.ints = self.bools.view(np.float64), self.bools.view(np.int64)
-        rows = []
-        for name in names:
-            field_type, offset = array.dtype.fields[name][:2]
-            kind = {"f": FLOAT, "i": INT, "b": BOOL}.get(field_type.kind)
-            if kind is None or field_type.shape or field_type.itemsize != (1 if kind == BOOL else 8) or offset % 8:
-                raise TypeError(f"{name}: not a scalar field in its own 8-byte slot")
-            rows.append((kind, offset if kind == BOOL else offset // 8))
-        self.table = np.array(rows, dtype=np.int64).reshape(-1, 2)
-
-    def put(self, values: np.ndarray, rows: np.ndarray) -> None:
-        """Field i = `values[rows[i]]` (`_put_fields`)."""
-        _put_fields(values, rows, self.table, self.floats, self.ints, self.bools)
-
-
-@compiled
-def _put_fields(values, rows, table, floats, ints, bools):
-    """Field i = `values[rows[i]]`, as its type (an int cut towards zero, a bool True unless zero)."""
-    for i in range(rows.size):
-        value, slot = values[rows[i]], table[i, 1]
-        if table[i, 0] == FLOAT:
-            floats[slot] = value
-        elif table[i, 0] == INT:
-            ints[slot] = np.int64(value)
-        else:
-            bools[slot] = value != 0.0
-
-
-@compiled
-def _get_fields(table, floats, ints, bools, out):
-    """`out[i]` = field i as a float (an int as its value, a bool as 1.0 or 0.0)."""
-    for i in range(out.size):
-        slot = table[i, 1]
-        if table[i, 0] == FLOAT:
-            out[i] = floats[slot]
-        elif table[i, 0] == INT:
-            out[i] = ints[slot]
-        else:
-            out[i] = 1.0 if bools[slot] else 0.0
 
 
 @compiled
@@ -92,7 +39,7 @@ def hcu_inputs(records, slot_of_id, frames, crc_tables, first, end, layout, conv
     results[FOREIGN_RECORDS] = receive_records(records, slot_of_id, frames, crc_tables, first, end, layout,
                                                conversion, counts, values, foreign, verdicts)
     established = tick_messages(counts, times, dt, 0, valid.size, valid) == valid.size
-    _put_fields(values, rows, table, floats, ints, bools)
+    put_fields(values, rows, table, floats, ints, bools)
     isg_lost = False
     if established:
         for m in isg_needs:
@@ -106,27 +53,21 @@ def hcu_inputs(records, slot_of_id, frames, crc_tables, first, end, layout, conv
 
 @compiled
 def command_payloads(isg_lost, commands, table, floats, ints, bools, values, signals, messages, crc_tables,
-                     counters, out):
-    """Encode every command message (message k into `out[k]`, with counter `counters[k]`, which
-    then moves on) from the commands record; with `isg_lost` the ISG is commanded off first.
-    Returns -1, or the signal row whose value is not finite (nothing is then sent)."""
+                     chosen, counters, out):
+    """Encode the command messages `chosen` (all, in order) from the commands record (`pack_fields`);
+    with `isg_lost` the ISG is commanded off first. Returns -1, or the signal row whose value is not
+    finite (nothing is then sent)."""
     if isg_lost:
         commands[0]["isg_mode"] = ISG_OFF
         commands[0]["isg_torque_request"] = 0.0
-    _get_fields(table, floats, ints, bools, values)
-    chosen = np.arange(counters.size)
-    bad = pack_frames(values, signals, messages, crc_tables, chosen, counters, out)
-    if bad < 0:
-        for k in range(counters.size):
-            counters[k] += 1
-    return bad
+    return pack_fields(table, floats, ints, bools, values, signals, messages, crc_tables, chosen, counters, out)
 
 
 @compiled
 def hcu_frames_cycle(records, slot_of_id, frames, crc_tables, first, end, layout, conversion, counts, times, values,
                      foreign, verdicts, dt, valid, isg_needs, rows, table, floats, ints, bools, statuses, results,
                      params, hcus, commands, command_table, command_floats, command_ints, command_bools,
-                     command_values, signals, messages, command_crc_tables, counters, out):
+                     command_values, signals, messages, command_crc_tables, chosen, counters, out):
     """A whole cycle of the compiled HCU: `hcu_inputs`, then, once the peers are established,
     `loop.hcu_cycle` and `command_payloads`. Returns -2 while waiting for the peers, else what
     `command_payloads` returns."""
@@ -136,4 +77,5 @@ def hcu_frames_cycle(records, slot_of_id, frames, crc_tables, first, end, layout
         return -2
     loop.hcu_cycle(params, hcus, statuses, commands)
     return command_payloads(results[ISG_LOST] != 0, commands, command_table, command_floats, command_ints,
-                            command_bools, command_values, signals, messages, command_crc_tables, counters, out)
+                            command_bools, command_values, signals, messages, command_crc_tables, chosen, counters,
+                            out)

@@ -38,18 +38,17 @@ import numpy as np
 
 from isg_hil import config, loop, sim
 from isg_hil.bus.codec import BusContract
+from isg_hil.bus.fields import FieldSlots, pack_fields
 from isg_hil.bus.packing import FramePacker
 from isg_hil.bus.supervision import Supervision
 from isg_hil.bus.trace import TraceWriter
-from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE, RECORD
+from isg_hil.bus.wire import FLAG_ERROR, FLAG_REMOTE, RECORD, flags_of, message_of
 from isg_hil.cycles import DriveCycle
 from isg_hil.driver.scripted import NO_SCRIPT
 from isg_hil.options import RunOptions
 from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.loop import EventClock, HeldCollector, SystemTimebase, sched_fifo_in_effect, try_realtime_priority
-from isg_hil.records import as_dataclass
-from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain_records, frame, send_frames
-from isg_hil.signals import VehicleStatus
+from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain_records, send_frames, send_records
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (docs/bus.md)
 
@@ -101,14 +100,15 @@ class PlantProcess:
         self.records = sim.Records.of(cal, opts)
         self.records.params[0]["answer_delay"] = 1     # commands applied at k answer the status of k - 1 (or older)
         self.script = script                           # scripted pedals per cycle (`driver.scripted`)
-        self.status = VehicleStatus()                  # what the status frames carry this cycle
         self.commands = contract.commands
-        self.command_by_id = {c.frame_id: c for c in contract.commands}
+        self.command_by_id = {c.frame_id: (m, c) for m, c in enumerate(contract.commands)}
         # the latest valid value of each command signal is `supervision.values`
         self.supervision = Supervision(contract.commands, realtime.timeout_cycles)
         self.supervisors = self.supervision.supervisors
         table = self.supervision.table
-        self.read_commands = table.reader(self.records.commands.dtype.names)   # in the commands record's order
+        # the applied command values go into the commands record field by field, in its order
+        self.command_rows = np.array([table.row_of[name] for name in self.records.commands.dtype.names], dtype=np.int64)
+        self.command_slots = FieldSlots(self.records.commands, self.records.commands.dtype.names)
         self.hold_last = np.array([c.hold_last_on_timeout for c in contract.commands], dtype=np.bool_)
         self.cmd_values = table.safe_values.copy()      # what the ECUs apply this cycle, per signal row
         self.status_codecs = contract.status
@@ -122,12 +122,18 @@ class PlantProcess:
         steps = int(self.records.params[0]["steps"])
         self.steps_per_cycle = steps
         self.status_offset = [self._offset_steps(codec) for codec in self.status_codecs]
-        self.counters = [0] * len(self.status_codecs)
+        self.counters = np.zeros(len(self.status_codecs), dtype=np.int64)     # each message's next alive counter
         self.status_packer = FramePacker(self.status_codecs)
-        self.ready: list[can.Message | None] = [None] * len(self.status_codecs)   # this cycle's status frames
+        # the status frames are packed straight from the status record
+        self.status_slots = FieldSlots(self.records.status, [field for _, _, field in self.status_packer.names])
+        self.status_values = np.zeros(len(self.status_packer.names))
+        self.packed = memoryview(self.status_packer.out).cast("B")
+        self.status_ids = [c.frame_id for c in self.status_codecs]
+        self.ready: list[bytes] = [b""] * len(self.status_codecs)      # this cycle's status payloads
         # per cycle k, (offset, status messages due) in step order, repeating every `len(self.due)` cycles
         self.due = [self._due_in(k) for k in range(math.lcm(*self.status_every))]
-        self.book = MessageBook([c.name for c in contract.commands + contract.status])
+        self.book = MessageBook([c.name for c in contract.commands + contract.status],
+                                [c.cycle_s for c in contract.commands + contract.status], realtime.time_scale)
         self.safe_state_s = 0.0
         self.in_safe_state = False
         self.cycles_done = 0
@@ -181,16 +187,16 @@ class PlantProcess:
         for stamp, frame_id, flags, dlc, data in RECORD.iter_unpack(records):
             if trace is not None:
                 trace.write_frame(stamp, frame_id, flags, data[:dlc])
-            codec = self.command_by_id.get(frame_id)
-            if codec is None or flags & (FLAG_ERROR | FLAG_REMOTE):
+            command = self.command_by_id.get(frame_id)
+            if command is None or flags & (FLAG_ERROR | FLAG_REMOTE):
                 if frame_id in self.contract.diagnostic_names:
                     book.diagnostic_frames += 1        # a tester talking to the HCU: traced, not ours
                 else:
                     book.unknown_frames += 1
                 continue
-            book.on_received(codec.name, t if clock is None else min(clock.step_at(stamp + to_perf), last) * dt)
+            book.received(command[0], t if clock is None else min(clock.step_at(stamp + to_perf), last) * dt)
 
-    def _due_in(self, k: int) -> tuple[list[int], dict[int, list[int]], list[int]]:
+    def _due_in(self, k: int) -> tuple[list[int], dict[int, list[int]], np.ndarray]:
         """The event offsets (plant steps) of cycle `k`, ending with `steps_per_cycle`, the status
         messages due at each offset (indices into `status_codecs`, in send order), and all of them
         in send order (what the cycle's start encodes)."""
@@ -198,33 +204,47 @@ class PlantProcess:
         for i in range(len(self.status_codecs)):
             if k % self.status_every[i] == 0:
                 by_offset.setdefault(self.status_offset[i], []).append(i)
-        in_order = [i for _, due in sorted(by_offset.items()) for i in due]
+        in_order = np.array([i for _, due in sorted(by_offset.items()) for i in due], dtype=np.int64)
         return sorted({0, *by_offset}) + [self.steps_per_cycle], by_offset, in_order
 
-    def prepare_status(self, messages) -> None:
+    def prepare_status(self, messages: np.ndarray) -> None:
         """Encode this cycle's frames of these status messages (indices into `status_codecs`) at once,
-        each with its next counter: they all carry the status of the cycle's start, whenever they leave."""
-        counters = self.counters
-        payloads = self.status_packer.encode(self.status, messages, [counters[i] for i in messages])
-        for i, payload in zip(messages, payloads):
-            self.ready[i] = frame(self.status_codecs[i].frame_id, payload, 0.0)
-            counters[i] += 1
+        from the status record, each with its next counter: they all carry the status of the cycle's
+        start, whenever they leave."""
+        packer = self.status_packer
+        bad = pack_fields(*self.status_slots.views, self.status_values, packer.signals, packer.messages,
+                          packer.crc_tables, messages, self.counters, packer.out)
+        if bad >= 0:
+            message, signal, field = packer.names[bad]
+            raise ShellError(f"{message}.{signal}: {field} = {float(self.status_values[bad])!r} is not a finite value")
+        packed, lengths = self.packed, packer.lengths
+        for k, i in enumerate(messages.tolist()):
+            self.ready[i] = bytes(packed[8 * k: 8 * k + lengths[i]])
 
-    def send_status(self, messages) -> None:
-        """Send the prepared frames of these status messages now, in this order."""
-        wall, out = self.timebase.wall(), []
+    def send_status(self, messages: list[int]) -> None:
+        """Send the prepared frames of these status messages now, in this order, in one write."""
+        wall, t, injector, trace = self.timebase.wall(), self.t, self.injector, self.trace
+        pack, ids, first = RECORD.pack, self.status_ids, len(self.commands)
+        frames, sent = [], []
         for i in messages:
-            codec = self.status_codecs[i]
-            msg = self.ready[i]
-            msg.timestamp = wall
-            if self.injector is not None:
-                msg = self.injector.outgoing(msg, self.t)
+            frame_id, payload, flags = ids[i], self.ready[i], 0
+            if injector is not None and injector.touches(frame_id):
+                msg = injector.outgoing(message_of(wall, frame_id, 0, payload, rx=False), t)
                 if msg is None:
                     continue
-            out.append(msg)
-            self.book.on_sent(codec.name, self.t)
-            self.book.on_sent_wall(codec.name, wall, codec.cycle_s, self.realtime.time_scale)
-        self._send(out)
+                frame_id, payload, flags = msg.arbitration_id, bytes(msg.data), flags_of(msg)
+            frames.append((frame_id, flags, payload))
+            sent.append(first + i)
+        self.book.sent(sent, t, wall)
+        try:
+            send_records(self.bus, b"".join([pack(wall, frame_id, flags, len(payload), payload)
+                                             for frame_id, flags, payload in frames]))
+        except can.CanError as exc:
+            ids_text = ", ".join(f"0x{frame_id:03X}" for frame_id, _, _ in frames)
+            raise ShellError(f"cannot send {ids_text} on {self.bus.channel_info}: {exc}") from None
+        if trace is not None:
+            for frame_id, flags, payload in frames:
+                trace.write_frame(wall, frame_id, flags, payload, rx=False)
 
     def _send(self, msgs: list[can.Message]) -> None:
         try:
@@ -237,9 +257,10 @@ class PlantProcess:
                 self.trace.write(msg)
 
     def supervise_commands(self) -> bool:
-        """Pick, per command message, the received or the safe values; True if all are valid."""
-        self.supervision.tick(self.opts.cycle_s)
-        return self.supervision.applied(self.hold_last, self.cmd_values)
+        """Pick, per command message, the received or the safe values, into the commands record;
+        True if all are valid."""
+        return self.supervision.tick_and_apply(self.opts.cycle_s, self.hold_last, self.cmd_values, self.command_rows,
+                                               self.command_slots)
 
     # --- the run -------------------------------------------------------------------------------
     def wait_for_hcu(self) -> None:
@@ -258,9 +279,8 @@ class PlantProcess:
             if self.supervise_commands():
                 return
             loop.report_status(r.params, r.state, r.status)
-            self.status = as_dataclass(r.status[0], VehicleStatus)
             due = [i for i in range(len(self.status_codecs)) if k % self.status_every[i] == 0]
-            self.prepare_status(due)
+            self.prepare_status(np.array(due, dtype=np.int64))
             self.send_status(due)
             if self.trace is not None:
                 self.trace.maybe_flush()
@@ -287,7 +307,7 @@ class PlantProcess:
                   f"(in effect: {', '.join(clock.features)}): on two cores expect HCU timeouts "
                   f"above {SCALE_HELD_WITHOUT_FIFO:g}x", file=sys.stderr, flush=True)
         self.wait_for_hcu()
-        self.book.last_wall = dict.fromkeys(self.book.last_wall)   # periods count from the run's start
+        self.book.restart_wall()                       # periods count from the run's start
         with HeldCollector() as collector:
             return self._loop(collector)
 
@@ -358,13 +378,11 @@ class PlantProcess:
             self.safe_state_s += opts.cycle_s
         if injector is not None:
             s["bms_fault_open"] = injector.contactor_open > 0
-        r.commands[0] = tuple(self.read_commands(self.cmd_values))
         s["commands_valid"] = not self.in_safe_state   # a learning driver learns only from the HCU's own commands
         t_model = self.timebase.perf()
         loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
                               gear_change, self.script, sim.NO_BAND, sim.NO_BAND, log, rows)
         self.model_s += self.timebase.perf() - t_model
-        self.status = as_dataclass(r.status[0], VehicleStatus)
         self.cycles_done = k + 1
         if self.on_snapshot is not None and k % snapshot_every == 0:
             self.on_snapshot(self.snapshot(k))
@@ -387,7 +405,7 @@ class PlantProcess:
         messages = {}
         supervisors = {x.codec.name: x for x in self.supervisors}
         for codec in self.commands + self.status_codecs:
-            times = self.book.recent[codec.name]
+            times = self.book.recent(codec.name)
             period = float(np.median(np.diff(times))) * 1000.0 if len(times) > 2 else None
             sup = supervisors.get(codec.name)
             messages[codec.name] = {"period_ms": period, "cycle_ms": codec.cycle_s * 1000.0,
