@@ -111,55 +111,29 @@ def _percentiles_ms(counts_us: Counter, qs) -> list[float]:
     return [values[int(np.searchsorted(cumulative, q * (cumulative[-1] - 1), side="right"))] / 1e3 for q in qs]
 
 
-def _count_pairs(counters: list[Counter], messages: np.ndarray, values: np.ndarray) -> None:
-    """`counters[m][v] += 1` for every pair (messages[i], values[i]), in one numpy pass."""
-    if not messages.size:
-        return
-    pairs, counts = np.unique(np.stack([messages, values]), axis=1, return_counts=True)
-    for (m, value), count in zip(pairs.T.tolist(), counts.tolist()):
-        counters[m][value] += count
-
-
-def _previous(messages: np.ndarray, times: np.ndarray, last: np.ndarray) -> np.ndarray:
-    """For events sorted by message (in filing order within one), each one's previous time: the
-    event before it of its message, or `last[m]` (NaN: none yet); `last` then holds each message's
-    latest time."""
-    first = np.ones(messages.size, dtype=np.bool_)
-    first[1:] = messages[1:] != messages[:-1]
-    previous = np.empty_like(times)
-    previous[1:] = times[:-1]
-    previous[first] = last[messages[first]]
-    latest = np.ones(messages.size, dtype=np.bool_)
-    latest[:-1] = first[1:]
-    last[messages[latest]] = times[latest]
-    return previous
-
-
 class MessageBook:
     """Per message: frames sent and received, their periods (simulated time) and, for frames sent,
     the error of each period against the DBC cycle time as they left (wall time times the time
     scale), in bounded memory: the periods are multiples of the plant step, so a count per period
     (in us) holds them exactly. The loop files an event's frames with one call (`sent`, `received`:
-    a list append each); the book folds them into its counts in one numpy pass every `FOLD_EVERY`
-    frames and before each reading, instead of a Python call per frame."""
+    a list append each); the book counts them every `FOLD_EVERY` frames and before each reading."""
 
     RECENT = 21                          # the dashboard's period: the median of the last 20
-    FOLD_EVERY = 512
+    FOLD_EVERY = 128
 
     def __init__(self, names, cycle_s=None, time_scale: float = 1.0):
         self.names = list(names)
         self.index = {name: m for m, name in enumerate(self.names)}
         n = len(self.names)
-        self.cycle_s = np.asarray(cycle_s if cycle_s is not None else np.zeros(n), dtype=np.float64)
+        self.cycle_s = list(cycle_s) if cycle_s is not None else [0.0] * n
         self.time_scale = time_scale
-        self.sent_count = np.zeros(n, dtype=np.int64)
-        self.received_count = np.zeros(n, dtype=np.int64)
-        self.last_t = np.full(n, np.nan)
-        self.last_wall = np.full(n, np.nan)
+        self.sent_count, self.received_count = [0] * n, [0] * n
+        self.last_t: list[float | None] = [None] * n
+        self.last_wall: list[float | None] = [None] * n
         self.periods_us = [Counter() for _ in range(n)]
         self.period_error_us = [Counter() for _ in range(n)]
         self._recent = [deque(maxlen=self.RECENT) for _ in range(n)]
-        self.pending: list[tuple[int, float, float]] = []      # (message, t, wall; NaN for a frame received)
+        self.pending: list[tuple[int, float, float | None]] = []      # (message, t, wall; None: a frame received)
         self.unknown_frames = 0
         self.diagnostic_frames = 0           # UDS frames between a tester and the HCU (DBC diagnostic messages)
 
@@ -171,36 +145,38 @@ class MessageBook:
 
     def received(self, m: int, t: float) -> None:
         """A frame of message m came, filed at simulated `t`."""
-        self.pending.append((m, t, np.nan))
+        self.pending.append((m, t, None))
         if len(self.pending) >= self.FOLD_EVERY:
             self.fold()
 
     def restart_wall(self) -> None:
         """Periods against the cycle time count from here (the run's start)."""
         self.fold()
-        self.last_wall[:] = np.nan
+        self.last_wall = [None] * len(self.names)
 
     def fold(self) -> None:
+        """Count the frames filed since the last fold: one tight loop over a batch, where a call per
+        frame at each event paid for a cold start every time (the loop's events come after sleeps)."""
         if not self.pending:
             return
-        events = np.array(self.pending, dtype=np.float64)
-        self.pending = []
-        order = np.argsort(events[:, 0], kind="stable")
-        messages, t, wall = events[order, 0].astype(np.int64), events[order, 1], events[order, 2]
-        out = ~np.isnan(wall)
-        self.sent_count += np.bincount(messages[out], minlength=self.sent_count.size)
-        self.received_count += np.bincount(messages[~out], minlength=self.received_count.size)
-        previous = _previous(messages, t, self.last_t)
-        known = ~np.isnan(previous)
-        _count_pairs(self.periods_us, messages[known], np.rint((t[known] - previous[known]) * 1e6).astype(np.int64))
-        sent, left = messages[out], wall[out]
-        previous = _previous(sent, left, self.last_wall)
-        known = ~np.isnan(previous)
-        sent, left, previous = sent[known], left[known], previous[known]
-        errors = np.abs((left - previous) * self.time_scale - self.cycle_s[sent])
-        _count_pairs(self.period_error_us, sent, np.rint(errors * 1e6).astype(np.int64))
-        for m in np.unique(messages).tolist():
-            self._recent[m].extend(t[messages == m][-self.RECENT:].tolist())
+        pending, self.pending = self.pending, []
+        last_t, last_wall, recent = self.last_t, self.last_wall, self._recent
+        periods, errors, sent, received = self.periods_us, self.period_error_us, self.sent_count, self.received_count
+        cycle_s, scale = self.cycle_s, self.time_scale
+        for m, t, wall in pending:
+            last = last_t[m]
+            if last is not None:
+                periods[m][round((t - last) * 1e6)] += 1
+            last_t[m] = t
+            recent[m].append(t)
+            if wall is None:
+                received[m] += 1
+                continue
+            sent[m] += 1
+            last = last_wall[m]
+            if last is not None:
+                errors[m][round(abs((wall - last) * scale - cycle_s[m]) * 1e6)] += 1
+            last_wall[m] = wall
 
     def recent(self, name: str) -> deque:
         """The simulated times of the last `RECENT` frames of message `name`."""
@@ -225,6 +201,6 @@ class MessageBook:
             median = p99 = None
             if self.periods_us[m]:
                 median, p99 = (round(p, 3) for p in _percentiles_ms(self.periods_us[m], (0.5, 0.99)))
-            out[name] = {"sent": int(self.sent_count[m]), "received": int(self.received_count[m]),
+            out[name] = {"sent": self.sent_count[m], "received": self.received_count[m],
                          "period_ms_median": median, "period_ms_p99": p99}
         return out
