@@ -96,6 +96,11 @@ class RelayBus(can.BusABC):
         if self.wanted is not None:
             return b"".join(RECORD.pack(stamp, frame_id, flags, len(data), data)
                             for stamp, frame_id, flags, data in self.drain())
+        if self.offset == len(self.buffer):          # nothing held back: the usual case, one read
+            size = self._recv_now()
+            if size < READ_CHUNK and size % RECORD_SIZE == 0:
+                return bytes(self.chunk[:size])
+            self._keep(size)
         self._read_all_now()
         end = self.offset + (len(self.buffer) - self.offset) // RECORD_SIZE * RECORD_SIZE
         records = bytes(self.buffer[self.offset:end])
@@ -117,28 +122,38 @@ class RelayBus(can.BusABC):
             except OSError as exc:
                 raise can.CanOperationError(f"embedded bus: {exc.strerror or exc}") from None
 
+    def _recv_now(self) -> int:
+        """One read into `chunk` without waiting: how many bytes came (0: none were there)."""
+        try:
+            size = self.sock.recv_into(self.chunk)
+        except BlockingIOError:
+            return 0
+        except OSError as exc:
+            raise can.CanOperationError(f"embedded bus: {exc.strerror or exc}") from None
+        if not size:
+            raise can.CanOperationError("embedded bus: the server closed the connection")
+        return size
+
+    def _keep(self, size: int) -> None:
+        """Append the first `size` bytes of `chunk` to what is held back."""
+        if self.offset:
+            del self.buffer[:self.offset]
+            self.offset = 0
+        self.buffer += self.chunk[:size]
+
     def _fill(self, timeout: float | None) -> int:
         """Read what the socket has (waiting up to `timeout`): how many bytes came (0: nothing)."""
         while True:
-            try:
-                size = self.sock.recv_into(self.chunk)
-            except BlockingIOError:
-                if timeout == 0.0:
-                    return 0
-                readable, _, _ = select.select([self.sock], [], [], timeout)
-                if not readable:
-                    return 0
-                timeout = 0.0
-                continue
-            except OSError as exc:
-                raise can.CanOperationError(f"embedded bus: {exc.strerror or exc}") from None
-            if not size:
-                raise can.CanOperationError("embedded bus: the server closed the connection")
-            if self.offset:
-                del self.buffer[:self.offset]
-                self.offset = 0
-            self.buffer += self.chunk[:size]
-            return size
+            size = self._recv_now()
+            if size:
+                self._keep(size)
+                return size
+            if timeout == 0.0:
+                return 0
+            readable, _, _ = select.select([self.sock], [], [], timeout)
+            if not readable:
+                return 0
+            timeout = 0.0
 
     def _read_all_now(self) -> None:
         """Read everything the socket holds now, without waiting: a read shorter than asked for

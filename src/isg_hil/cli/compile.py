@@ -24,7 +24,9 @@ def compile_core(args) -> int:
     from isg_hil.bus.supervision import Supervision
     from isg_hil.diag.monitors import Monitors
     from isg_hil.options import RunOptions
+    from isg_hil.cycles import load_cycle
     from isg_hil.shell.hcu import HcuNode
+    from isg_hil.shell.plant import PlantProcess, RealtimeOptions
 
     if not jit.ENABLED:
         print("isg-hil: the model runs as plain Python here: nothing to compile", file=sys.stderr)
@@ -36,6 +38,8 @@ def compile_core(args) -> int:
     # cycle on frames, DTC monitors
     contract = BusContract(None)
     HcuNode(None, contract, sim.Hcu(cal, RunOptions()), RunOptions().cycle_s)
+    PlantProcess(None, {}, contract, cal, load_cycle("nedc", RunOptions().cycle_s, t_to=1.0), RunOptions(),
+                 RealtimeOptions())
     FramePacker(contract.commands)
     Supervision(contract.status)
     Monitors(contract, config.load_table(args.ecus, "hcu", "diagnostics", config.HcuDiagnostics))

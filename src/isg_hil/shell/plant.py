@@ -14,7 +14,9 @@ reads them. At the start of controller cycle k it
    no ISG torque, engine torque request dropped to idle control, clutch opened; the BMS holds its
    contactor state, see the DBC comments);
 3. runs the plant side of the closed loop (`loop.plant_side_cycle`: the driver, the status the
-   frames carry, the ECUs applying the latest commands), the same compiled code the offline loop runs.
+   frames carry, the ECUs applying the latest commands), the same compiled code the offline loop runs,
+   and packs the cycle's status frames from the status record; 2 and 3 are one compiled call
+   (`shell.plant_cycle`).
 
 Each event first reads every HCU frame that came before it; each is checked (CRC, alive counter,
 range) and filed with the plant step it came in (from its timestamp); a status frame carries the
@@ -49,6 +51,7 @@ from isg_hil.options import RunOptions
 from isg_hil.realtime.cpu import CpuClock
 from isg_hil.realtime.loop import EventClock, HeldCollector, SystemTimebase, sched_fifo_in_effect, try_realtime_priority
 from isg_hil.shell.common import MessageBook, ShellError, StopFlag, drain_records, send_frames, send_records
+from isg_hil.shell.plant_cycle import KEEP, plant_cycle_start
 
 SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal scheduler (docs/bus.md)
 
@@ -153,6 +156,21 @@ class PlantProcess:
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
         self.stalls = StallLog(opts.dt)
         sim.compile_plant_side(cal, opts, cycle, script)
+        self._load_cycle_start()
+
+    def _load_cycle_start(self) -> None:
+        """Load (or compile) the cycle start's compiled call now, not in the first real-time cycle:
+        one call on scratch copies of everything it writes."""
+        r, sup, packer = sim.Records.of(self.cal, self.opts), self.supervision, self.status_packer
+        log, rows = sim.log_arrays(2, self.opts)
+        commands = FieldSlots(r.commands, r.commands.dtype.names)
+        status = FieldSlots(r.status, [field for _, _, field in packer.names])
+        plant_cycle_start(sup.counts.copy(), sup.times.copy(), 0.0, sup.valid.copy(), self.hold_last, sup.first,
+                          sup.end, sup.values.copy(), sup.table.safe_values, self.cmd_values.copy(), self.command_rows,
+                          *commands.views, r.params, r.state, r.status, r.commands, 0,
+                          *sim.cycle_arrays(self.cycle.truncated(2)), self.script[:2], sim.NO_BAND, sim.NO_BAND, log,
+                          rows, KEEP, *status.views, self.status_values.copy(), packer.signals, packer.messages,
+                          packer.crc_tables, np.zeros(0, dtype=np.int64), self.counters.copy(), packer.out.copy())
 
     def _offset_steps(self, codec) -> int:
         """The plant step inside the ECU cycle at which `codec`'s frames leave (its DBC
@@ -214,6 +232,12 @@ class PlantProcess:
         packer = self.status_packer
         bad = pack_fields(*self.status_slots.views, self.status_values, packer.signals, packer.messages,
                           packer.crc_tables, messages, self.counters, packer.out)
+        self._take_payloads(messages, bad)
+
+    def _take_payloads(self, messages: np.ndarray, bad: int) -> None:
+        """The payloads the packer wrote for `messages`, ready to send (`bad`: -1, or the packer row
+        of a value that is not finite)."""
+        packer = self.status_packer
         if bad >= 0:
             message, signal, field = packer.names[bad]
             raise ShellError(f"{message}.{signal}: {field} = {float(self.status_values[bad])!r} is not a finite value")
@@ -348,8 +372,7 @@ class PlantProcess:
                     self.stalls.note(self.t, late)
                 self.receive(clock)                    # all that came before this event
                 if j == 0:
-                    self._cycle_start(k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every)
-                    self.prepare_status(in_order)
+                    self._cycle_start(k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every, in_order)
                     collector.between_cycles()
                 if j in messages:
                     self.send_status(messages[j])
@@ -368,21 +391,25 @@ class PlantProcess:
         self.cpu.stop()
         return sim.result_of(self.cycle, opts, s, log, rows, tb.perf() - started)
 
-    def _cycle_start(self, k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every) -> None:
-        """Controller cycle k begins: supervise the commands, run the plant side with them."""
-        opts, r, injector = self.opts, self.records, self.injector
+    def _cycle_start(self, k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every, in_order) -> None:
+        """Controller cycle k begins: supervise the commands, run the plant side with them, pack the
+        cycle's status frames (`in_order`), all in one compiled call (`shell.plant_cycle`)."""
+        opts, r, injector, sup, packer = self.opts, self.records, self.injector, self.supervision, self.status_packer
         if self.on_cycle is not None:
             self.on_cycle(self.t)
-        self._enter_or_leave_safe_state(not self.supervise_commands())
+        t_model = self.timebase.perf()
+        all_valid, sup.all_ever_valid, bad = plant_cycle_start(
+            sup.counts, sup.times, opts.cycle_s, sup.valid, self.hold_last, sup.first, sup.end, sup.values,
+            sup.table.safe_values, self.cmd_values, self.command_rows, *self.command_slots.views,
+            r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open, gear_change, self.script,
+            sim.NO_BAND, sim.NO_BAND, log, rows, KEEP if injector is None else int(injector.contactor_open > 0),
+            *self.status_slots.views, self.status_values, packer.signals, packer.messages, packer.crc_tables, in_order,
+            self.counters, packer.out)
+        self.model_s += self.timebase.perf() - t_model
+        self._enter_or_leave_safe_state(not all_valid)
         if self.in_safe_state:
             self.safe_state_s += opts.cycle_s
-        if injector is not None:
-            s["bms_fault_open"] = injector.contactor_open > 0
-        s["commands_valid"] = not self.in_safe_state   # a learning driver learns only from the HCU's own commands
-        t_model = self.timebase.perf()
-        loop.plant_side_cycle(r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open,
-                              gear_change, self.script, sim.NO_BAND, sim.NO_BAND, log, rows)
-        self.model_s += self.timebase.perf() - t_model
+        self._take_payloads(in_order, bad)
         self.cycles_done = k + 1
         if self.on_snapshot is not None and k % snapshot_every == 0:
             self.on_snapshot(self.snapshot(k))
@@ -459,7 +486,8 @@ class PlantProcess:
 
     def cpu_figures(self) -> dict:
         """CPU seconds per simulated second of each watched process in the loop, and `model`: the
-        compiled model's own calls (wall time inside them), the floor of what the plant could cost."""
+        compiled model's own calls (wall time inside them, with the supervision and packing of the
+        cycle start's call), the floor of what the plant could cost."""
         simulated = self.cycles_done * self.opts.cycle_s
         figures = self.cpu.per_simulated_second(simulated)
         figures["model"] = round(self.model_s / simulated, 5) if simulated > 0 else None
