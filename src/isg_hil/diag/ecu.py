@@ -43,8 +43,8 @@ class DiagnosticServer:
         self.transport = ServerTransport(contract.diagnostics, send)
         self.clock = clock
         self.strategy_code = dids.STRATEGIES.index(strategy) if strategy in dids.STRATEGIES else 0xFF
-        self.live_values: dict = {}
-        self.server = UdsServer(settings, self.memory, lambda: self.live_values, self._clear, software_version())
+        self._live: tuple | None = None              # this cycle's (status, commands, flags, cycles)
+        self.server = UdsServer(settings, self.memory, self.live_values, self._clear, software_version())
         self.saved_generation = 0
         self._save()
 
@@ -60,11 +60,7 @@ class DiagnosticServer:
         (`records.STATUS`, `records.COMMANDS` elements, read by field name); `commands` is None
         before the first commands."""
         self.monitors.run(self.memory, supervision, status, commands, established)
-        self.live_values = {
-            dids.SOC: float(status["soc"]),
-            dids.ENGINE_MODE: int(commands["engine_mode"]) if commands is not None else 0,
-            dids.ISG_MODE: int(commands["isg_mode"]) if commands is not None else 0, dids.STRATEGY: self.strategy_code,
-            dids.DEGRADED: flags, dids.CYCLES: cycles, "vehicle_moving": bool(status["vehicle_speed"] > 0.1)}
+        self._live = status, commands, flags, cycles
         now = self.clock()
         for payload, functional in self.transport.process():
             for answer in self.server.handle(payload, functional, now):
@@ -73,6 +69,17 @@ class DiagnosticServer:
             self.transport.send(answer)
         if self.memory.changed:
             self._save()
+
+    def live_values(self) -> dict:
+        """The DIDs' values of this cycle, read when a request needs them (most cycles have none)."""
+        if self._live is None:
+            return {}
+        status, commands, flags, cycles = self._live
+        return {dids.SOC: float(status["soc"]),
+                dids.ENGINE_MODE: int(commands["engine_mode"]) if commands is not None else 0,
+                dids.ISG_MODE: int(commands["isg_mode"]) if commands is not None else 0,
+                dids.STRATEGY: self.strategy_code, dids.DEGRADED: flags, dids.CYCLES: cycles,
+                "vehicle_moving": bool(status["vehicle_speed"] > 0.1)}
 
     def _save(self) -> None:
         self.memory.changed = False
