@@ -10,6 +10,8 @@ import numpy as np
 from isg_hil import config, sim
 from isg_hil.bus.codec import BusContract
 from isg_hil.bus.wire import RECORD
+from isg_hil.diag.ecu import DiagnosticServer
+from isg_hil.diag.monitors import FAILED, NOT_RUN, peer_results
 from isg_hil.shell.hcu import HcuNode
 from isg_hil.signals import IsgMode, VehicleStatus
 
@@ -35,6 +37,18 @@ class CycleWire(can.BusABC):
 
     def _recv_internal(self, timeout):
         return None, False
+
+
+class RecordWire(CycleWire):
+    """A bus that takes the embedded bus's records (`send_records`), as the HCU's frames go out
+    on it: kept as (ID, payload) like `CycleWire`'s."""
+
+    def send_records(self, records):
+        frames = []
+        for stamp, frame_id, flags, dlc, data in RECORD.iter_unpack(bytes(records)):
+            assert stamp > 0 and flags == 0          # stamped when sent, data frames
+            frames.append((frame_id, data[:dlc]))
+        self.sent.append(frames)
 
 
 class InPython:
@@ -76,12 +90,17 @@ def status_cycles(n: int) -> list[bytes]:
     return out
 
 
-def run_node(strategy, cycles):
-    wire = CycleWire(cycles)
+def run_node(strategy, cycles, wire_type=CycleWire, diag=False, before_step=None):
+    wire = wire_type(cycles)
     node = HcuNode(wire, CONTRACT, strategy, 0.01)
+    if diag:
+        settings = config.load_table(None, "hcu", "diagnostics", config.HcuDiagnostics)
+        node.diag = DiagnosticServer(CONTRACT, settings, None, node.send_diagnostic)
     for k in range(len(cycles)):
         if k == 250:
             node.reset()                       # as an ECUReset does
+        if before_step is not None:
+            before_step(node)
         node.step()
     wire.shutdown()
     return node, wire.sent
@@ -92,7 +111,8 @@ def test_a_python_strategy_and_the_compiled_one_send_the_same_frames():
     cycles = status_cycles(320)
     compiled, compiled_frames = run_node(sim.Hcu(cal, sim.RunOptions()), cycles)
     python, python_frames = run_node(InPython(sim.Hcu(cal, sim.RunOptions())), cycles)
-    assert len(compiled_frames) > 250 and compiled_frames == python_frames
+    as_records, records_frames = run_node(sim.Hcu(cal, sim.RunOptions()), cycles, RecordWire)
+    assert len(compiled_frames) > 250 and compiled_frames == python_frames == records_frames
     assert compiled.isg_inhibited_cycles == python.isg_inhibited_cycles > 0
     assert compiled.status == python.status
     assert np.array_equal(compiled.counters, python.counters)
@@ -112,3 +132,45 @@ def test_the_isg_is_planned_out_while_the_bms_is_silent():
     assert limits[121] == limits[150] == 40.0 and node.isg_inhibited_cycles == 28
     assert isinstance(node.status, VehicleStatus)
     node.bus.shutdown()
+
+
+def report_everything(monitors):
+    """A `Monitors.run` that reports every result that ran, every cycle (the reference)."""
+    def run(memory, supervision, status, commands, established):
+        bms_used, _ = peer_results(supervision.counts, supervision.times, monitors.peer_of, established, monitors.seen,
+                                   monitors.bad, monitors.bms_status, monitors.scratch, monitors.results,
+                                   monitors.settled)
+        for peer, row in zip(monitors.peers, monitors.results.tolist()):
+            for monitor, result in zip((peer.lost, peer.e2e, peer.range), row):
+                if result != NOT_RUN:
+                    memory.report(monitor, result == FAILED)
+        if bms_used:
+            soc = float(status["soc"])
+            memory.report("soc:low", soc <= monitors.soc_low)
+            memory.report("soc:high", soc >= monitors.soc_high)
+            if commands is not None:
+                memory.report("contactor", bool(commands["contactor_request"]) and not status["contactor_closed"])
+    return run
+
+
+def test_the_dtc_monitors_skip_only_reports_that_would_change_nothing():
+    """The monitors report only the results their debounce counters are not saturated into; the
+    fault memory must end every cycle as the reference's, which reports every result that ran,
+    through a BMS dropout, a corrupt EMS frame and an ECU reset."""
+    cal = config.load_calibration()
+    cycles = status_cycles(320)
+    seen = {"skipping": [], "reference": []}
+
+    def keep(name):
+        def before_step(node):
+            if name == "reference" and not hasattr(node, "_reference"):
+                node._reference = node.diag.monitors.run = report_everything(node.diag.monitors)
+            seen[name].append([(e.status, e.counter, e.failed_cycles) for e in node.diag.memory.entries.values()])
+        return before_step
+
+    skipping, _ = run_node(sim.Hcu(cal, sim.RunOptions()), cycles, diag=True, before_step=keep("skipping"))
+    reference, _ = run_node(sim.Hcu(cal, sim.RunOptions()), cycles, diag=True, before_step=keep("reference"))
+    assert seen["skipping"] == seen["reference"]
+    statuses = {row[0] for cycle in seen["skipping"] for row in cycle}
+    assert len(statuses) > 2                    # the scenario moved the memory (pending, failed, passed)
+    assert skipping.diag.memory.snapshot() == reference.diag.memory.snapshot()

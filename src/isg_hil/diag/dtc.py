@@ -171,6 +171,7 @@ class FaultMemory:
                       for d in table if d.debounce is not None}
         self.operation_cycle = 0
         self.changed = True                  # something the memory file must keep has changed
+        self.resets = 0                      # moves whenever debounce counters are set back
 
     # --- operation cycles and persistence ------------------------------------------------------
     def start_operation_cycle(self) -> None:
@@ -191,6 +192,7 @@ class FaultMemory:
             e.counter = 0
         self.operation_cycle += 1
         self.changed = True
+        self.resets += 1
 
     def snapshot(self) -> dict:
         """What the memory file keeps: per DTC its status byte and its confirmation/aging counts."""
@@ -215,28 +217,34 @@ class FaultMemory:
             entry.completed = bool(saved.get("completed", False))
             entry.failed = bool(saved.get("failed", False))
         self.changed = True
+        self.resets += 1
 
     # --- monitors ------------------------------------------------------------------------------
-    def report(self, monitor: str, failed: bool) -> None:
-        """One HCU cycle's test result of `monitor`: failed (True) or passed (False)."""
+    def report(self, monitor: str, failed: bool) -> bool:
+        """One HCU cycle's test result of `monitor`: failed (True) or passed (False). True when the
+        debounce counter is saturated that way: the same result again would change nothing (until
+        `resets` moves)."""
         slot = self.slots.get(monitor)
         if slot is None:
-            return
+            return True
         definition, e, fail_at, pass_at = slot
         if failed:
             if e.counter == fail_at:
-                return                      # saturated: its status bits already say failed
+                return True                 # saturated: its status bits already say failed
             e.counter = max(e.counter, 0) + 1                # jump to zero from the passed side
             if e.counter >= fail_at:
                 e.counter = int(fail_at)
                 self._failed(definition, e)
+                return True
         else:
             if e.counter == pass_at:
-                return                      # saturated: its status bits already say passed
+                return True                 # saturated: its status bits already say passed
             e.counter = min(e.counter, 0) - 1
             if e.counter <= pass_at:
                 e.counter = int(pass_at)
                 self._passed(e)
+                return True
+        return False
 
     def _failed(self, definition: DtcDefinition, e: _Entry) -> None:
         before = e.status
@@ -270,6 +278,7 @@ class FaultMemory:
                 e.status, e.counter, e.failed_cycles, e.aging = fresh.status, 0, 0, 0
                 e.completed = e.failed = False
         self.changed = True
+        self.resets += 1
 
     def knows(self, number: int) -> bool:
         return number in self.entries

@@ -54,11 +54,11 @@ class DiagnosticServer:
     def on_frame(self, msg: can.Message) -> None:
         self.transport.on_frame(msg)
 
-    def cycle(self, supervision, status, commands, established: bool, flags: int, cycles: int) -> None:
+    def cycle(self, supervision, status, commands, established: bool, flags: Callable[[], int], cycles: int) -> None:
         """One HCU cycle: the monitors on the status messages' `supervision` (`bus.supervision`),
         then the UDS requests that came. `status` and `commands` are the HCU's records
         (`records.STATUS`, `records.COMMANDS` elements, read by field name); `commands` is None
-        before the first commands."""
+        before the first commands; `flags()`: DID 0104's bits of this cycle."""
         self.monitors.run(self.memory, supervision, status, commands, established)
         self._live = status, commands, flags, cycles
         now = self.clock()
@@ -78,7 +78,7 @@ class DiagnosticServer:
         return {dids.SOC: float(status["soc"]),
                 dids.ENGINE_MODE: int(commands["engine_mode"]) if commands is not None else 0,
                 dids.ISG_MODE: int(commands["isg_mode"]) if commands is not None else 0,
-                dids.STRATEGY: self.strategy_code, dids.DEGRADED: flags, dids.CYCLES: cycles,
+                dids.STRATEGY: self.strategy_code, dids.DEGRADED: flags(), dids.CYCLES: cycles,
                 "vehicle_moving": bool(status["vehicle_speed"] > 0.1)}
 
     def _save(self) -> None:

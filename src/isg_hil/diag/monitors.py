@@ -31,6 +31,7 @@ from isg_hil.diag.dtc import PEER_CODES, FaultMemory
 from isg_hil.jit import compiled
 
 NOT_RUN, PASSED, FAILED = -1, 0, 1       # a monitor's result in one cycle
+UNSETTLED = -2                           # a monitor whose debounce counter a repeated result would move
 LOST, E2E, RANGE = range(3)             # the columns of a peer's results
 
 
@@ -39,13 +40,15 @@ SILENT, FRESH, FAILED_E2E, FAILED_RANGE, STILL_BAD_E2E, STILL_BAD_RANGE = range(
 
 
 @compiled
-def peer_results(counts, times, peer_of, established, seen, bad, watched, scratch, out):
+def peer_results(counts, times, peer_of, established, seen, bad, watched, scratch, out, settled):
     """This cycle's result (NOT_RUN, PASSED or FAILED) of each peer's lost, e2e and range monitor
     into the rows of `out`, from the supervision's arrays (`bus.supervision`); `peer_of[m]`: the
     peer of message row m, or -1. `seen[m, k]` and `bad[m, k]` are what the e2e (k = 0) and the
     range (k = 1) monitor remember of message m: its error total at the last cycle, and whether
-    its last event was an error. `scratch`: a (peers, SCRATCH_COLUMNS) bool work space. Returns
-    whether a valid frame of one of the message rows `watched` was used this cycle."""
+    its last event was an error. `scratch`: a (peers, SCRATCH_COLUMNS) bool work space.
+    `settled[p, c]`: the result into which monitor (p, c)'s debounce counter is saturated, or
+    UNSETTLED. Returns whether a valid frame of one of the message rows `watched` was used this
+    cycle, and how many results are to be reported (run, and not the one their monitor settled on)."""
     peers = out.shape[0]
     scratch[:, :] = False
     watched_used = False
@@ -77,7 +80,11 @@ def peer_results(counts, times, peer_of, established, seen, bad, watched, scratc
         for k in range(2):
             out[p, E2E + k] = (FAILED if scratch[p, FAILED_E2E + k] else
                                PASSED if scratch[p, FRESH] and not scratch[p, STILL_BAD_E2E + k] else NOT_RUN)
-    return watched_used
+    pending = 0
+    for p in range(peers):
+        for c in range(3):
+            pending += out[p, c] != NOT_RUN and out[p, c] != settled[p, c]
+    return watched_used, pending
 
 
 class _Peer:
@@ -103,26 +110,37 @@ class Monitors:
         self.bad = np.zeros((len(contract.status), 2), dtype=np.bool_)
         self.results = np.zeros((len(self.peers), 3), dtype=np.int64)
         self.scratch = np.zeros((len(self.peers), SCRATCH_COLUMNS), dtype=np.bool_)
+        # per monitor, the result its debounce counter is saturated into (reporting it again would change
+        # nothing), valid at `memory.resets` = `_settled_at`: most cycles have nothing to report
+        self.settled = np.full((len(self.peers), 3), UNSETTLED, dtype=np.int64)
+        self._soc_settled: tuple | None = None
+        self._settled_at = -1
         nothing = np.zeros(0, dtype=np.int64)          # loads (or compiles) it now, not in a real-time cycle
         peer_results(np.zeros((0, COUNT_COLUMNS), dtype=np.int64), np.zeros((0, TIME_COLUMNS)), nothing, False,
-                     self.seen[:0], self.bad[:0], nothing, self.scratch[:0], self.results[:0])
+                     self.seen[:0], self.bad[:0], nothing, self.scratch[:0], self.results[:0], self.settled[:0])
 
     def run(self, memory: FaultMemory, supervision: Supervision, status, commands, established: bool) -> None:
         """This cycle's test result of every monitor, into `memory`; `supervision` holds the status
         messages in the order of the contract's."""
+        if memory.resets != self._settled_at:         # counters set back (a clear, an operation cycle)
+            self.settled.fill(UNSETTLED)
+            self._soc_settled, self._settled_at = None, memory.resets
+        bms_used, pending = peer_results(supervision.counts, supervision.times, self.peer_of, established, self.seen,
+                                         self.bad, self.bms_status, self.scratch, self.results, self.settled)
         report = memory.report
-        bms_used = peer_results(supervision.counts, supervision.times, self.peer_of, established, self.seen, self.bad,
-                                self.bms_status, self.scratch, self.results)
-        for peer, (lost, e2e, range_) in zip(self.peers, self.results.tolist()):
-            if lost != NOT_RUN:
-                report(peer.lost, lost == FAILED)
-            if e2e != NOT_RUN:
-                report(peer.e2e, e2e == FAILED)
-            if range_ != NOT_RUN:
-                report(peer.range, range_ == FAILED)
+        if pending:
+            settled = self.settled
+            for p, (peer, row) in enumerate(zip(self.peers, self.results.tolist())):
+                for c, monitor in enumerate((peer.lost, peer.e2e, peer.range)):
+                    if row[c] != NOT_RUN:
+                        settled[p, c] = row[c] if report(monitor, row[c] == FAILED) else UNSETTLED
         if bms_used:
             soc = float(status["soc"])
-            report("soc:low", soc <= self.soc_low)
-            report("soc:high", soc >= self.soc_high)
-            if commands is not None:
-                report("contactor", bool(commands["contactor_request"]) and not status["contactor_closed"])
+            results = (soc <= self.soc_low, soc >= self.soc_high,
+                       None if commands is None else bool(commands["contactor_request"]) and not status["contactor_closed"])
+            if results != self._soc_settled:
+                soc_low, soc_high, contactor_open = results
+                settled = report("soc:low", soc_low) & report("soc:high", soc_high)
+                if contactor_open is not None:
+                    settled &= report("contactor", contactor_open)
+                self._soc_settled = results if settled else None

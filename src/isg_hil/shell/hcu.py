@@ -25,6 +25,7 @@ again as at power-up (new operation cycle, waiting for its peers, counters from 
 from __future__ import annotations
 
 import operator
+import time
 
 import can
 import numpy as np
@@ -70,7 +71,15 @@ class HcuNode:
         self.command_slots = FieldSlots(self.command_record, [field for _, _, field in self.command_packer.names])
         self.command_values = np.zeros(len(self.command_packer.names))
         self._command_fields = operator.attrgetter(*records.COMMANDS.names)
-        self.payloads = memoryview(self.command_packer.out).cast("B")     # bytes of the packed frames
+        # the command frames as the embedded bus's records, which the compiled cycle packs in place
+        # (`wire_data`: each record's 8 data bytes); stamped and sent as they are
+        self.wire = np.frombuffer(bytearray(b"".join(RECORD.pack(0.0, c.frame_id, 0, c.length, bytes(8))
+                                                     for c in contract.commands)), dtype=np.uint8)
+        self.wire_data = self.wire.reshape(-1, RECORD_SIZE)[:, RECORD_SIZE - 8:]
+        self._wire_stamps = memoryview(self.wire).cast("d")[::RECORD_SIZE // 8]
+        self._wire_bytes = memoryview(self.wire)
+        # a subclass that changes the frames (`command_frames`) sends what it returns
+        self._send_wire = type(self).command_frames is HcuNode.command_frames
         self.results = np.zeros(RESULTS, dtype=np.int64)
         self._peer_bits: list[tuple[int, int]] | None = None      # (frame ID, DID 0104 bit), at first use
         self.diag = diag                     # an isg_hil.diag.DiagnosticServer, or None
@@ -99,7 +108,7 @@ class HcuNode:
                                     sup.verdict_buffer)
         self._status_arrays = (sup.valid, self.isg_needs, self.status_rows, *st.views, self.status_record, self.results)
         self._command_arrays = (self.command_record, *cm.views, self.command_values, packer.signals, packer.messages,
-                                packer.crc_tables, self.all_commands, self.counters, packer.out)
+                                packer.crc_tables, self.all_commands, self.counters, self.wire_data)
         self._bound_foreign = sup.foreign
 
     def _load_cycle(self) -> None:
@@ -110,8 +119,7 @@ class HcuNode:
             hcu_frames_cycle(b"", *self._supervision_arrays, 0.0, *self._status_arrays, *core, *self._command_arrays)
         else:
             hcu_inputs(b"", *self._supervision_arrays, 0.0, *self._status_arrays)
-            command_payloads(False, *self._command_arrays[:-3], self.all_commands[:0], self.counters,
-                             self.command_packer.out)
+            command_payloads(False, *self._command_arrays[:-3], self.all_commands[:0], self.counters, self.wire_data)
 
     @property
     def status(self) -> VehicleStatus:
@@ -160,9 +168,9 @@ class HcuNode:
             self.control(bad, isg_lost)
         self.cycles_since_start += 1
         if self.diag is not None:
-            valid = sup.valid
-            self.diag.cycle(sup, self.status_record[0], self.last_cmd, established,
-                            self.degraded_flags(valid, established, isg_lost), self.cycles_since_start)
+            self._flags_of_cycle = established, isg_lost
+            self.diag.cycle(sup, self.status_record[0], self.last_cmd, established, self.cycle_flags,
+                            self.cycles_since_start)
             if self.diag.server.reset_requested is not None:
                 self.diag.server.reset_requested = None
                 self.reset()
@@ -175,6 +183,10 @@ class HcuNode:
         self.resets += 1
         if self.diag is not None:
             self.diag.new_operation_cycle()
+
+    def cycle_flags(self) -> int:
+        """DID 0104's bits of this cycle (read only when a request asks for them)."""
+        return self.degraded_flags(self.supervision.valid, *self._flags_of_cycle)
 
     def degraded_flags(self, valid, established: bool, isg_lost: bool) -> int:
         """DID 0104's bits; `valid[m]`: status message m is valid."""
@@ -201,12 +213,18 @@ class HcuNode:
         if bad >= 0:
             message, signal, field = self.command_packer.names[bad]
             raise ValueError(f"{message}.{signal}: {field} = {float(self.command_values[bad])!r} is not a finite value")
-        frames = self.command_frames(self.command_record)
+        send_records = getattr(self.bus, "send_records", None) if self._send_wire else None
         try:
-            send_payloads(self.bus, frames)
+            if send_records is not None:         # the embedded bus: the packed records, stamped now
+                stamps, now = self._wire_stamps, time.time()
+                for k in range(len(stamps)):
+                    stamps[k] = now
+                send_records(self._wire_bytes)
+            else:
+                send_payloads(self.bus, self.command_frames(self.command_record))
         except (can.CanError, OSError) as exc:
             raise BusLost(f"cannot send the command frames on {self.bus.channel_info}: {exc}") from None
-        self.sent += len(frames)
+        self.sent += len(self.command_ids)
         self.cycles += 1
         self.last_cmd = self.command_record[0]
 
@@ -219,8 +237,9 @@ class HcuNode:
     def command_frames(self, commands) -> list[tuple[int, bytes]]:
         """(ID, payload) of each command frame of this cycle, as packed (each with its message's alive
         counter and its CRC) from the `commands` record."""
-        payloads, lengths = self.payloads, self.command_lengths
-        return [(frame_id, bytes(payloads[8 * k: 8 * k + lengths[k]])) for k, frame_id in enumerate(self.command_ids)]
+        wire, lengths, data = self._wire_bytes, self.command_lengths, RECORD_SIZE - 8
+        return [(frame_id, bytes(wire[RECORD_SIZE * k + data: RECORD_SIZE * k + data + lengths[k]]))
+                for k, frame_id in enumerate(self.command_ids)]
 
     def run(self, max_cycles: int | None = None, period_s: float | None = None) -> None:
         """Run one `step` every `period_s` simulated seconds (default: the HCU cycle)."""
