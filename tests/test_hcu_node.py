@@ -3,6 +3,7 @@ cycle (`shell.hcu_cycle`), a strategy written in Python between its two halves; 
 same frames on the bus, through lost peers, corrupt frames and an ECU reset."""
 
 import dataclasses
+import time
 
 import can
 import numpy as np
@@ -174,3 +175,32 @@ def test_the_dtc_monitors_skip_only_reports_that_would_change_nothing():
     statuses = {row[0] for cycle in seen["skipping"] for row in cycle}
     assert len(statuses) > 2                    # the scenario moved the memory (pending, failed, passed)
     assert skipping.diag.memory.snapshot() == reference.diag.memory.snapshot()
+
+
+class StallsOnce(InPython):
+    """Our strategy, which stops its process once for `stall_s` (as a freeze of the machine would)."""
+
+    def __init__(self, hcu, at: int, stall_s: float):
+        super().__init__(hcu)
+        self.calls, self.at, self.stall_s = 0, at, stall_s
+
+    def step(self, status):
+        self.calls += 1
+        if self.calls == self.at:
+            time.sleep(self.stall_s)
+        return super().step(status)
+
+
+def test_cycles_missed_while_the_process_was_stopped_are_lost_not_run_back_to_back():
+    """Woken 6 cycles late, the HCU runs one cycle and goes on from there on its grid (an ECU task's
+    activation limit of one); run back to back, the missed cycles would tick its peers' timeouts
+    before they could send."""
+    cal = config.load_calibration()
+    strategy = StallsOnce(sim.Hcu(cal, sim.RunOptions()), at=10, stall_s=0.065)
+    wire = CycleWire(status_cycles(40))
+    node = HcuNode(wire, CONTRACT, strategy, 0.01)
+    node.run(max_cycles=40)
+    wire.shutdown()
+    assert node.cycles_since_start == 40 and strategy.calls > 10
+    assert 5 <= node.missed_cycles <= 12, node.missed_cycles
+    assert "cycles missed" in node.report()

@@ -58,6 +58,8 @@ def _bus_rows(bus: dict | None) -> list[tuple[str, str]]:
         ("bench stalls (events >= 1 ms late)",
          "none" if worst is None else f"{len(stalls) + bus.get('bench_stalls_dropped', 0)}, "
                                       f"worst {worst[2]:.1f} ms at t = {worst[0]:.1f} s"),
+        *([("cycles the bench started a cycle late", f"{bus['late_cycles']} (not counted by the command timeouts)")]
+          if bus.get("late_cycles") else []),
     ]
     for key, what in (("hcu_cpu_waits", "HCU CPU waits (runnable, no core)"),
                       ("relay_cpu_waits", "relay CPU waits (runnable, no core)"),

@@ -9,6 +9,11 @@ their counters and CRCs and send them. With our compiled strategy all of that bu
 compiled call (`shell.hcu_cycle`); a strategy written in Python (`step(VehicleStatus) ->
 HcuCommands`) runs between its two halves.
 
+A cycle's time is its activation, as an ECU's cyclic task has it: woken a whole cycle or more late
+(the process, or the machine, was stopped), it runs one cycle now and the missed ones are lost
+(`missed_cycles`), as a task with an activation limit of one loses them; it does not run them
+back to back, which would tick its peers' timeouts without giving them a chance to send.
+
 It sends nothing until it has seen every status message once (a real HCU waits for its peers
 before it commands them). A frame with a signal outside its DBC range counts as a corrupt one.
 Its reaction to a silent or corrupt peer: with an EMS, MCU or BMS status message timed out, it
@@ -86,6 +91,7 @@ class HcuNode:
         self.cycles = 0
         self.sent = 0
         self.isg_inhibited_cycles = 0
+        self.missed_cycles = 0               # cycles not run: the process was stopped past their time
         self.resets = 0
         self.power_up()
         self._load_cycle()
@@ -247,12 +253,17 @@ class HcuNode:
         clock.features = try_realtime_priority()
         with HeldCollector() as collector:
             clock.start()
-            n = 0
-            while not self.stop and (max_cycles is None or n < max_cycles):
-                clock.wait_for(n)
+            n = done = 0
+            while not self.stop and (max_cycles is None or done < max_cycles):
+                late = clock.wait_for(n)
+                if late >= clock.period:         # this process was stopped: those activations are lost
+                    missed = int(late / clock.period)
+                    self.missed_cycles += missed
+                    n += missed
                 self.step()
                 collector.between_cycles()
                 n += 1
+                done += 1
 
     def report(self) -> str:
         supervisors = self.supervision.supervisors
@@ -260,5 +271,6 @@ class HcuNode:
         implausible = sum(s.range_errors for s in supervisors)
         timeouts = sum(s.timeouts for s in supervisors)
         text = (f"hcu: {self.cycles} cycles, {self.sent} frames sent, {e2e} E2E errors, "
-                f"{implausible} implausible frames, {timeouts} peer timeouts, ISG inhibited {self.isg_inhibited_cycles} cycles")
+                f"{implausible} implausible frames, {timeouts} peer timeouts, ISG inhibited {self.isg_inhibited_cycles} cycles, "
+                f"{self.missed_cycles} cycles missed")
         return text + (f"\n{self.diag.report()}" if self.diag is not None else "")

@@ -18,6 +18,11 @@ reads them. At the start of controller cycle k it
    and packs the cycle's status frames from the status record; 2 and 3 are one compiled call
    (`shell.plant_cycle`).
 
+A cycle start that the bench itself reaches a whole cycle or more late (the plant process or the
+machine stopped, and the loop catches up) does not advance the command supervision: the HCU could
+not have answered in it, and the bench does not blame the HCU for its own stall
+(`LATE_CYCLES_NOT_COUNTED`; `late_cycles` in the summary counts them).
+
 Each event first reads every HCU frame that came before it; each is checked (CRC, alive counter,
 range) and filed with the plant step it came in (from its timestamp); a status frame carries the
 status of its cycle, with its counter and CRC. Commands take effect at the next cycle start, status frames
@@ -57,6 +62,12 @@ SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal schedul
 
 
 STALL_RECORDED_S = 1e-3           # an event this late (wall time) or later is recorded as a bench stall
+# A cycle start that comes a whole controller cycle or more late is the bench catching up after a
+# stall of its own (the plant process, or the whole machine, stopped): the HCU had no chance to
+# answer in it, so the command supervision's clock does not advance (the cycle is counted in
+# `late_cycles`). For at most this many cycle starts in a row: a bench that stays behind longer
+# does not keep the time scale, and its supervision counts again.
+LATE_CYCLES_NOT_COUNTED = 10
 
 
 @dataclass
@@ -155,6 +166,8 @@ class PlantProcess:
         self.on_snapshot = None                        # (dict) -> None, about every 0.2 s wall (the dashboard)
         self.safe_state_events: list[list[float | None]] = []   # [entered, left] in simulated seconds
         self.stalls = StallLog(opts.dt)
+        self.late_cycles = 0                           # cycle starts not counted by the command supervision
+        self._behind = 0                               # cycle starts a cycle or more late, in a row
         sim.compile_plant_side(cal, opts, cycle, script)
         self._load_cycle_start()
 
@@ -372,7 +385,8 @@ class PlantProcess:
                     self.stalls.note(self.t, late)
                 self.receive(clock)                    # all that came before this event
                 if j == 0:
-                    self._cycle_start(k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every, in_order)
+                    self._cycle_start(k, late, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every,
+                                      in_order)
                     collector.between_cycles()
                 if j in messages:
                     self.send_status(messages[j])
@@ -391,15 +405,21 @@ class PlantProcess:
         self.cpu.stop()
         return sim.result_of(self.cycle, opts, s, log, rows, tb.perf() - started)
 
-    def _cycle_start(self, k, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every, in_order) -> None:
-        """Controller cycle k begins: supervise the commands, run the plant side with them, pack the
-        cycle's status frames (`in_order`), all in one compiled call (`shell.plant_cycle`)."""
+    def _cycle_start(self, k, late, s, speed, gears, clutch_open, gear_change, log, rows, snapshot_every,
+                     in_order) -> None:
+        """Controller cycle k begins, `late` wall seconds after its time: supervise the commands (by
+        a cycle, or by nothing in the bench's own catch-up, `LATE_CYCLES_NOT_COUNTED`), run the plant
+        side with them, pack the cycle's status frames (`in_order`), all in one compiled call
+        (`shell.plant_cycle`)."""
         opts, r, injector, sup, packer = self.opts, self.records, self.injector, self.supervision, self.status_packer
         if self.on_cycle is not None:
             self.on_cycle(self.t)
+        self._behind = self._behind + 1 if late * self.realtime.time_scale >= opts.cycle_s else 0
+        catching_up = 0 < self._behind <= LATE_CYCLES_NOT_COUNTED
+        self.late_cycles += catching_up
         t_model = self.timebase.perf()
         all_valid, sup.all_ever_valid, bad = plant_cycle_start(
-            sup.counts, sup.times, opts.cycle_s, sup.valid, self.hold_last, sup.first, sup.end, sup.values,
+            sup.counts, sup.times, 0.0 if catching_up else opts.cycle_s, sup.valid, self.hold_last, sup.first, sup.end, sup.values,
             sup.table.safe_values, self.cmd_values, self.command_rows, *self.command_slots.views,
             r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open, gear_change, self.script,
             sim.NO_BAND, sim.NO_BAND, log, rows, KEEP if injector is None else int(injector.contactor_open > 0),
@@ -479,6 +499,7 @@ class PlantProcess:
             "diagnostic_frames": self.book.diagnostic_frames,
             "loop": stats,
             "bench_stalls": self.stalls.episodes, "bench_stalls_dropped": self.stalls.dropped,
+            "late_cycles": self.late_cycles,
             "cpu_per_sim_s": self.cpu_figures(),
             "host_steal_pct": self.cpu.steal_pct,
             "status_period_error_ms": self.book.period_errors(),
