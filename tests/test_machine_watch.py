@@ -234,6 +234,9 @@ def test_a_run_whose_plant_did_not_keep_the_time_scale_says_so():
     assert rows["plant loop deadline misses"] == "901413 of 1014810 wakes (88.8 %), worst 1020.2 ms late"
     assert rows["bench kept the time scale"].startswith("NO: not a real-time result")
     assert dict(_bus_rows({**bus, "loop": held}))["bench kept the time scale"] == "yes"
+    assert "cycles the bench started a cycle late" not in rows
+    late = dict(_bus_rows({**bus, "late_cycles": 4}))["cycles the bench started a cycle late"]
+    assert late == "4 (not counted by the command timeouts)"
 
 
 @pytest.mark.skipif(not __import__("isg_hil.realtime.freeze", fromlist=["permitted"]).permitted(),
