@@ -328,9 +328,10 @@ def bench_codec(repeats: int) -> dict:
 
 def bench_hcu_cycle(cycles: int) -> dict:
     """Our HCU process's cycle (`HcuNode.step` with its DTC monitors and UDS server) in this process,
-    each cycle's status frames handed in by a stub bus that returns them and swallows the four
-    commands: CPU per cycle, with the CPU caches warm (the bus run's figures pay a cold start at every
-    wake). Baseline: the strategy's own step inside it (`loop.hcu_cycle`, the compiled `hcu_step`).
+    each cycle's status frames handed in by a stub of the embedded bus that returns them as its
+    records (`drain_records`) and swallows the four commands (`send_records`), as the bus run's HCU
+    reads and writes them: CPU per cycle, with the CPU caches warm (the bus run's figures pay a cold
+    start at every wake). Baseline: the strategy's own step inside it (`loop.hcu_cycle`, the compiled `hcu_step`).
     Then the same cycle after a 10 ms sleep each, as a bus run's HCU wakes (median CPU per cycle),
     against a compiled call that does nothing (the supervision ticking no message) after the same
     sleep: the cost of waking at all."""
@@ -341,18 +342,25 @@ def bench_hcu_cycle(cycles: int) -> dict:
     from isg_hil import config, loop, sim
     from isg_hil.bus.codec import BusContract
     from isg_hil.bus.supervision import tick_messages
+    from isg_hil.bus.wire import RECORD
     from isg_hil.diag.ecu import DiagnosticServer
     from isg_hil.options import RunOptions
     from isg_hil.shell.hcu import HcuNode
 
     class StubBus(can.BusABC):
         def __init__(self):
-            self.frames: collections.deque = collections.deque()
+            self.frames: collections.deque = collections.deque()      # the records of each cycle to come
             self.channel_info = "stub"
             super().__init__(channel="stub")
 
+        def drain_records(self) -> bytes:
+            return self.frames.popleft() if self.frames else b""
+
+        def send_records(self, records) -> None:
+            pass
+
         def _recv_internal(self, timeout):
-            return (self.frames.popleft() if self.frames else None), True
+            return None, True
 
         def send(self, msg, timeout=None):
             pass
@@ -364,15 +372,16 @@ def bench_hcu_cycle(cycles: int) -> dict:
                                  None, node.send_diagnostic, cal.hcu.strategy)
     status = contract.status_defaults()
     every = {c.frame_id: round(c.cycle_s / opts.cycle_s) for c in contract.status}
-    frames = [[can.Message(arbitration_id=c.frame_id, data=c.encode(status, n // every[c.frame_id]), is_extended_id=False)
-               for c in contract.status if n % every[c.frame_id] == 0] for n in range(cycles)]
+    frames = [b"".join(RECORD.pack(0.0, c.frame_id, 0, len(data), data) for c in contract.status
+                       if n % every[c.frame_id] == 0 for data in [bytes(c.encode(status, n // every[c.frame_id]))])
+              for n in range(cycles)]
     warm = cycles // 10
     for n in range(warm):
-        bus.frames.extend(frames[n])
+        bus.frames.append(frames[n])
         node.step()
     started = time.process_time()
     for n in range(warm, cycles):
-        bus.frames.extend(frames[n])
+        bus.frames.append(frames[n])
         node.step()
     cycle_s = time.process_time() - started
     # the strategy alone: the compiled `hcu_cycle` the node's cycle calls, on the node's records
@@ -392,7 +401,7 @@ def bench_hcu_cycle(cycles: int) -> dict:
         return 1e6 * float(np.median(spent))
 
     def step(n):
-        bus.frames.extend(frames[warm + n % measured])
+        bus.frames.append(frames[warm + n % measured])
         node.step()
 
     measured = cycles - warm
