@@ -140,7 +140,7 @@ class Monitors:
                        None if commands is None else bool(commands["contactor_request"]) and not status["contactor_closed"])
             if results != self._soc_settled:
                 soc_low, soc_high, contactor_open = results
-                settled = report("soc:low", soc_low) & report("soc:high", soc_high)
+                all_settled = report("soc:low", soc_low) & report("soc:high", soc_high)
                 if contactor_open is not None:
-                    settled &= report("contactor", contactor_open)
-                self._soc_settled = results if settled else None
+                    all_settled &= report("contactor", contactor_open)
+                self._soc_settled = results if all_settled else None

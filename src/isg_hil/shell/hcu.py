@@ -83,8 +83,10 @@ class HcuNode:
         self.wire_data = self.wire.reshape(-1, RECORD_SIZE)[:, RECORD_SIZE - 8:]
         self._wire_stamps = memoryview(self.wire).cast("d")[::RECORD_SIZE // 8]
         self._wire_bytes = memoryview(self.wire)
-        # a subclass that changes the frames (`command_frames`) sends what it returns
-        self._send_wire = type(self).command_frames is HcuNode.command_frames
+        # the embedded bus takes the records as they are; a subclass that changes the frames
+        # (`command_frames`) sends what it returns, as any other bus does
+        self._send_records = (getattr(bus, "send_records", None)
+                              if type(self).command_frames is HcuNode.command_frames else None)
         self.results = np.zeros(RESULTS, dtype=np.int64)
         self._peer_bits: list[tuple[int, int]] | None = None      # (frame ID, DID 0104 bit), at first use
         self.diag = diag                     # an isg_hil.diag.DiagnosticServer, or None
@@ -219,13 +221,12 @@ class HcuNode:
         if bad >= 0:
             message, signal, field = self.command_packer.names[bad]
             raise ValueError(f"{message}.{signal}: {field} = {float(self.command_values[bad])!r} is not a finite value")
-        send_records = getattr(self.bus, "send_records", None) if self._send_wire else None
         try:
-            if send_records is not None:         # the embedded bus: the packed records, stamped now
+            if self._send_records is not None:   # the embedded bus: the packed records, stamped now
                 stamps, now = self._wire_stamps, time.time()
                 for k in range(len(stamps)):
                     stamps[k] = now
-                send_records(self._wire_bytes)
+                self._send_records(self._wire_bytes)
             else:
                 send_payloads(self.bus, self.command_frames(self.command_record))
         except (can.CanError, OSError) as exc:

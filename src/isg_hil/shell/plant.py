@@ -419,8 +419,8 @@ class PlantProcess:
         self.late_cycles += catching_up
         t_model = self.timebase.perf()
         all_valid, sup.all_ever_valid, bad = plant_cycle_start(
-            sup.counts, sup.times, 0.0 if catching_up else opts.cycle_s, sup.valid, self.hold_last, sup.first, sup.end, sup.values,
-            sup.table.safe_values, self.cmd_values, self.command_rows, *self.command_slots.views,
+            sup.counts, sup.times, 0.0 if catching_up else opts.cycle_s, sup.valid, self.hold_last, sup.first,
+            sup.end, sup.values, sup.table.safe_values, self.cmd_values, self.command_rows, *self.command_slots.views,
             r.params, r.state, r.status, r.commands, k, speed, gears, clutch_open, gear_change, self.script,
             sim.NO_BAND, sim.NO_BAND, log, rows, KEEP if injector is None else int(injector.contactor_open > 0),
             *self.status_slots.views, self.status_values, packer.signals, packer.messages, packer.crc_tables, in_order,
