@@ -62,11 +62,8 @@ SCALE_HELD_WITHOUT_FIFO = 5.0     # measured on 2 cores under the normal schedul
 
 
 STALL_RECORDED_S = 1e-3           # an event this late (wall time) or later is recorded as a bench stall
-# A cycle start that comes a whole controller cycle or more late is the bench catching up after a
-# stall of its own (the plant process, or the whole machine, stopped): the HCU had no chance to
-# answer in it, so the command supervision's clock does not advance (the cycle is counted in
-# `late_cycles`). For at most this many cycle starts in a row: a bench that stays behind longer
-# does not keep the time scale, and its supervision counts again.
+# late cycle starts in a row left uncounted (module docstring); a bench that stays behind longer
+# does not keep the time scale, and its supervision counts again
 LATE_CYCLES_NOT_COUNTED = 10
 
 
